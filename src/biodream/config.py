@@ -1,0 +1,258 @@
+"""Typed, validated parameters of a run, the SPEC's named presets, and dotted overrides.
+
+Every field name follows `shared/SPEC.md` §8. Times are in ms (Δt = 1 ms), potentials in
+the model's arbitrary voltage units. A :class:`Config` is what a run directory saves as
+``config.json``; it fully determines the run together with the code version.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+
+class ConfigError(ValueError):
+    """A configuration problem, with a one-line message meant for the user."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class NeuronConfig(_Strict):
+    """LIF parameters of one module (SPEC §2)."""
+
+    N: int = Field(500, ge=1, le=100_000, description="neurons in the module")
+    dt: float = Field(1.0, gt=0, description="integration step Δt (ms)")
+    tau_m: float = Field(6.0, gt=0, description="membrane time constant τ_m (ms)")
+    tau_s: float = Field(4.0, gt=0, description="spike filter time constant τ_s (ms), for ŝ")
+    tau_ro: float = Field(1.0, gt=0, description="readout filter τ_ro (ms), for s̄")
+    v_th: float = Field(0.0, description="spike threshold v_th")
+    V_0: float = Field(-4.0, description="membrane potential at the start of an episode")
+    h: float = Field(-8.0, description="constant input current h (v_rest in the paper)")
+    w_res: float = Field(100.0, ge=0, description="reset: subtracted from v after a spike")
+    stochastic: bool = Field(False, description="Bernoulli spikes s ~ B(σ((v - v_th)/δv))")
+    dv: float = Field(0.05, gt=0, description="spike width δv of the stochastic mode")
+    dv_p: float = Field(1.0, gt=0, description="width δv_p of the pseudo-derivative σ'(v)")
+    sigma_in: float = Field(10.0, ge=0, description="std of the fixed Gaussian input weights")
+    w_std: float | None = Field(
+        None, ge=0, description="std of the recurrent weights W at init (None: 1/sqrt(N))"
+    )
+    lr_W: float = Field(0.001, ge=0, description="Adam learning rate of the recurrent W")
+
+
+class AdamConfig(_Strict):
+    """Adam hyper-parameters shared by every optimizer (ascent: maximize=True)."""
+
+    beta1: float = Field(0.9, ge=0, lt=1)
+    beta2: float = Field(0.999, ge=0, lt=1)
+    eps: float = Field(1e-5, gt=0)
+
+
+class AgentConfig(NeuronConfig):
+    """The agent A: ξ → π, learning by policy gradient with eligibility traces (SPEC §3, §5)."""
+
+    tau_ro: float = Field(1.0, gt=0, description="readout filter τ_ro (ms), for s̄")
+    lr_R_pi: float = Field(0.001, ge=0, description="Adam learning rate of the readout R^π")
+    alpha_rout: float = Field(0.001, ge=0, description="extra plain step α_rout·G_out on R^π")
+    R_pi_std: float = Field(0.1, ge=0, description="std of R^π at init")
+    c_y: float = Field(5.0, description="policy gain: y = c_y R^π s̄")
+    lam: float = Field(0.998, ge=0, le=1, description="decay λ of the policy-gradient trace F")
+    start_learn: int = Field(50, ge=0, description="games before the agent starts learning")
+    learn_awake: bool = Field(True, description="policy gradient from real games")
+    learn_dream: bool = Field(True, description="policy gradient from dreams and planning")
+
+
+class ModelConfig(NeuronConfig):
+    """The world model M: (a, ξ) → (Δξ̂, r̂), learning every awake step (SPEC §3, §4)."""
+
+    tau_ro: float = Field(2.0, gt=0, description="readout filter τ_ro (ms), for s̄")
+    lr_W: float = Field(0.004, ge=0, description="Adam learning rate of the recurrent W")
+    lr_R_xi: float = Field(0.002, ge=0, description="Adam learning rate of R^ξ")
+    lr_R_r: float = Field(0.0004, ge=0, description="Adam learning rate of R^r")
+    c_rec_r: float = Field(0.5, ge=0, description="weight of the reward error in G_rec")
+    c_a: float = Field(5.0, description="action input gain: I = W_in^a (c_a onehot(a)) + ...")
+    r_trace: float = Field(0.5, ge=0, lt=1, description="reward target r*_t = r_trace r*_t-1 + r_t")
+    delta_clip: float | None = Field(
+        None, gt=0, description="|Δξ*| above this is set to 0 (None: the world's own value)"
+    )
+    freeze_after: int | None = Field(
+        None, ge=0, description="stop model learning after this many interactions (Fig 2E)"
+    )
+
+
+class PhaseConfig(_Strict):
+    """Awake, dreaming and planning (SPEC §6)."""
+
+    T: int = Field(100, ge=1, description="agent steps per awake game")
+    T_startup: int = Field(20, ge=0, description="NOOP start-up frames (model learns, no agent)")
+    n_dreams: int = Field(1, ge=0, description="dreams after each game")
+    T_dream: int = Field(50, ge=1, description="agent steps per dream")
+    T_warmup: int = Field(20, ge=0, description="NOOP warm-up steps on ξ_0 before a dream")
+    dream_init: Literal["random", "start"] = Field(
+        "random", description="ξ_0 of a dream: uniform in the observed range, or last game start"
+    )
+    n_fut: int = Field(0, ge=0, description="planning horizon n_fut (0: no planning)")
+
+
+class Config(_Strict):
+    """One condition of one experiment: B realizations of the same protocol."""
+
+    preset: str = Field("authors", description="the preset this config started from")
+    world: str = Field("pong-ram", description="world name (see `biodream worlds`)")
+    world_options: dict[str, Any] = Field(default_factory=dict, description="world arguments")
+    realizations: int = Field(1, ge=1, le=4096, description="B: realizations run as a batch")
+    realization_offset: int = Field(0, ge=0, description="index of the first realization")
+    games: int = Field(2000, ge=0, description="awake games per realization")
+    seed: int = Field(0, ge=0, description="root seed; streams derive from (seed, r, game)")
+    device: str = Field("cpu", description="torch device: cpu, cuda, cuda:1, ...")
+    dtype: Literal["float32", "float64"] = Field("float32", description="network precision")
+    agent_fast: bool = Field(
+        True, description="agent aggregate as one matrix product per episode (exact re-ordering)"
+    )
+    record: list[int] = Field(default_factory=list, description="games whose variables to record")
+    checkpoint_every: int = Field(50, ge=1, description="games between checkpoints")
+    agent: AgentConfig = Field(default_factory=AgentConfig)
+    model: ModelConfig = Field(default_factory=ModelConfig)
+    adam: AdamConfig = Field(default_factory=AdamConfig)
+    phases: PhaseConfig = Field(default_factory=PhaseConfig)
+
+    @model_validator(mode="after")
+    def _check(self) -> Config:
+        if self.device.split(":")[0] not in ("cpu", "cuda", "mps"):
+            raise ValueError(f"unknown device {self.device!r} (valid: cpu, cuda, cuda:N)")
+        return self
+
+    def to_json(self) -> str:
+        return json.dumps(self.model_dump(mode="json"), indent=2, sort_keys=True)
+
+
+# --------------------------------------------------------------------------- presets
+
+_AUTHORS: dict[str, Any] = {}
+"""The authors' code column of SPEC §8: the defaults of the classes above."""
+
+_PAPER: dict[str, Any] = {
+    "agent": {"h": -4.0, "w_res": 20.0, "sigma_in": 5.0, "lam": 0.99, "alpha_rout": 0.0},
+    "model": {
+        "h": -4.0,
+        "w_res": 20.0,
+        "sigma_in": 5.0,
+        "lr_W": 0.001,
+        "lr_R_xi": 0.001,
+        "lr_R_r": 0.001,
+        "c_rec_r": 0.1,
+        "r_trace": 0.0,
+    },
+    "adam": {"eps": 1e-8},
+}
+"""The paper's printed column of SPEC §8 (values it leaves out are the authors' code)."""
+
+_DEBUG: dict[str, Any] = {
+    "games": 4,
+    "agent": {"N": 32, "start_learn": 1},
+    "model": {"N": 32},
+    "phases": {"T": 10, "T_startup": 4, "T_dream": 8, "T_warmup": 4},
+}
+"""Tiny networks and games for smoke tests."""
+
+PRESETS: dict[str, dict[str, Any]] = {"authors": _AUTHORS, "paper": _PAPER, "debug": _DEBUG}
+DEFAULT_PRESET = "authors"
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _first_error(err: ValidationError) -> str:
+    e = err.errors()[0]
+    where = ".".join(str(p) for p in e["loc"]) or "config"
+    msg = e["msg"]
+    if e["type"] == "extra_forbidden":
+        msg = "unknown parameter"
+    return f"{where}: {msg} (got {e.get('input')!r})" if "input" in e else f"{where}: {msg}"
+
+
+def build_config(data: dict[str, Any]) -> Config:
+    """Validate a (possibly nested) dict into a :class:`Config`, raising :class:`ConfigError`."""
+    try:
+        return Config.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_first_error(err)) from None
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: JSON when it parses (numbers, true/false, null, lists), else a string."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _known_keys(model: type[BaseModel], prefix: str = "") -> list[str]:
+    keys = []
+    for name, field in model.model_fields.items():
+        ann = field.annotation
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            keys += _known_keys(ann, prefix + name + ".")
+        else:
+            keys.append(prefix + name)
+    return keys
+
+
+def known_keys() -> list[str]:
+    """Every dotted parameter name that ``--set`` accepts."""
+    return _known_keys(Config)
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``key=value`` overrides with dotted keys (``model.lr_W=0.002``) to a dict."""
+    data = json.loads(json.dumps(data))
+    valid = set(known_keys())
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected key=value, e.g. model.lr_W=0.002")
+        key, _, text = item.partition("=")
+        key = key.strip()
+        if key not in valid and not key.startswith("world_options."):
+            close = [k for k in sorted(valid) if k.split(".")[-1] == key.split(".")[-1]]
+            hint = f" (did you mean {', '.join(close)}?)" if close else " (see `biodream params`)"
+            raise ConfigError(f"--set {key}: unknown parameter{hint}")
+        node = data
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = parse_value(text)
+    return data
+
+
+def resolve(preset: str = DEFAULT_PRESET, overrides: list[str] | None = None, **fields: Any) -> Config:
+    """Preset → explicit fields → ``--set`` overrides, validated. The usual way to make a Config."""
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r} (valid: {', '.join(PRESETS)})")
+    data = _merge(PRESETS[preset], {"preset": preset})
+    data = _merge(data, {k: v for k, v in fields.items() if v is not None})
+    data = apply_overrides(data, overrides or [])
+    return build_config(data)
+
+
+def load_config(path: str) -> Config:
+    """Read a saved ``config.json``; a broken file raises :class:`ConfigError`."""
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{path}: not valid JSON ({err})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a JSON object")
+    return build_config(data)

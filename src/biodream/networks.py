@@ -1,0 +1,219 @@
+"""The agent A and the world model M: thin batched modules over :mod:`neurons` and
+:mod:`plasticity` (SPEC §2-5).
+
+Every tensor carries the realization axis first: weights (B, N, N), states (B, N). Each
+realization has its own weights *and its own Adam state*: the optimizers see one parameter
+per realization (views into the batched tensor), so a realization can sit out an update
+(an ended episode, a frozen model) without touching the others.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from .config import AdamConfig, AgentConfig, ModelConfig, NeuronConfig
+from .neurons import LIFParameters, LIFState, lif_init, lif_step, pseudo_derivative
+from .plasticity import model_post
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def init_normal(
+    rngs: Sequence[np.random.Generator], shape: tuple[int, ...], std: float, zero_diag=False
+) -> np.ndarray:
+    """(B, *shape) Gaussian draws, one realization per generator (independent of B)."""
+    out = np.stack([g.normal(0.0, std, size=shape) for g in rngs])
+    if zero_diag:
+        idx = np.arange(shape[-1])
+        out[:, idx, idx] = 0.0
+    return out
+
+
+class BatchedAdam:
+    """Adam ascent with one parameter (and state) per realization and parameter group.
+
+    ``params`` maps a name to a batched tensor (B, ...) and its learning rate; ``grads``
+    holds the ascent direction in a same-shaped buffer that the caller fills in place.
+    """
+
+    def __init__(self, params: dict[str, tuple[torch.Tensor, float]], adam: AdamConfig):
+        self.tensors = {k: t for k, (t, _) in params.items()}
+        self.grads = {k: torch.zeros_like(t) for k, t in self.tensors.items()}
+        self.views: dict[str, list[torch.Tensor]] = {}
+        groups = []
+        for k, (t, lr) in params.items():
+            views = [t[b] for b in range(t.shape[0])]
+            for b, v in enumerate(views):
+                v.grad = self.grads[k][b]
+            self.views[k] = views
+            groups.append({"params": views, "lr": lr})
+        fused = self.tensors[next(iter(self.tensors))].dtype in (torch.float32, torch.float64)
+        self.opt = torch.optim.Adam(
+            groups,
+            betas=(adam.beta1, adam.beta2),
+            eps=adam.eps,
+            maximize=True,
+            fused=fused,
+        )
+
+    def step(self, mask: torch.Tensor | None = None) -> None:
+        """One ascent step on the realizations where ``mask`` (B,) is True (all if None)."""
+        if mask is None or bool(mask.all()):
+            self.opt.step()
+            return
+        keep = mask.tolist()
+        if not any(keep):
+            return
+        for k, views in self.views.items():
+            for b, v in enumerate(views):
+                if not keep[b]:
+                    v.grad = None
+        self.opt.step()
+        for k, views in self.views.items():
+            for b, v in enumerate(views):
+                v.grad = self.grads[k][b]
+
+    def state_tensors(self) -> dict[str, torch.Tensor]:
+        """Adam's moments and step counts, stacked per parameter name (for checkpoints)."""
+        out = {}
+        for k, views in self.views.items():
+            st = [self.opt.state.get(v, {}) for v in views]
+            if not st[0]:
+                continue
+            for field in ("exp_avg", "exp_avg_sq", "step"):
+                out[f"{k}.adam.{field}"] = torch.stack([s[field] for s in st])
+        return out
+
+    def load_state_tensors(self, data: dict[str, torch.Tensor]) -> None:
+        for k, views in self.views.items():
+            key = f"{k}.adam.step"
+            if key not in data:
+                continue
+            for b, v in enumerate(views):
+                self.opt.state[v] = {
+                    f: data[f"{k}.adam.{f}"][b].clone().to(
+                        v.device, torch.float32 if f == "step" else v.dtype
+                    )
+                    for f in ("exp_avg", "exp_avg_sq", "step")
+                }
+
+
+class SpikingModule:
+    """Weights, state and dynamics of one recurrent LIF module (B realizations)."""
+
+    def __init__(
+        self,
+        c: NeuronConfig,
+        n_in: int,
+        rngs: Sequence[np.random.Generator],
+        device: torch.device,
+        dtype: torch.dtype,
+    ):
+        self.c = c
+        self.B, self.N = len(rngs), c.N
+        self.device, self.dtype = device, dtype
+        self.lif = LIFParameters.from_config(c)
+        w_std = c.w_std if c.w_std is not None else 1.0 / np.sqrt(c.N)
+        self.W = self._t(init_normal(rngs, (c.N, c.N), w_std, zero_diag=True))
+        self.W_in = self._t(init_normal(rngs, (c.N, n_in), c.sigma_in))
+        self.state = self.reset()
+
+    def _t(self, a: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(a, dtype=self.dtype).to(self.device).contiguous()
+
+    def reset(self) -> LIFState:
+        """v = V_0, s = ŝ = s̄ = e = 0 (start of every episode and dream)."""
+        self.state = lif_init(self.B, self.N, self.lif, device=self.device, dtype=self.dtype)
+        return self.state
+
+    def step(self, x: torch.Tensor, u: torch.Tensor | None = None) -> LIFState:
+        """Advance Δt with input I = W_in x, x (B, n_in)."""
+        I = torch.bmm(self.W_in, x.unsqueeze(-1)).squeeze(-1)
+        self.state = lif_step(self.state, self.W, I, self.lif, u)
+        return self.state
+
+    def p(self) -> torch.Tensor:
+        """Pseudo-derivative at the current v, (B, N)."""
+        return pseudo_derivative(self.state.v, self.lif)
+
+    def _zero_diag(self, G: torch.Tensor) -> None:
+        G.diagonal(dim1=-2, dim2=-1).zero_()
+
+
+class Agent(SpikingModule):
+    """A: ξ_in → π = softmax(c_y R^π s̄); learns W^A and R^π by policy gradient (SPEC §3, §5)."""
+
+    def __init__(self, c: AgentConfig, adam: AdamConfig, D: int, K: int, rngs, device, dtype):
+        super().__init__(c, D, rngs, device, dtype)
+        self.K = K
+        self.R_pi = self._t(init_normal(rngs, (K, c.N), c.R_pi_std))
+        self.opt = BatchedAdam({"W": (self.W, c.lr_W), "R_pi": (self.R_pi, c.lr_R_pi)}, adam)
+        self.pi = torch.full((self.B, K), 1.0 / K, device=device, dtype=dtype)
+
+    def act(
+        self, xi_in: torch.Tensor, u_action: torch.Tensor, u_spike: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Step on ξ_in and sample a ~ π by inverting the CDF with uniforms u_action (B,)."""
+        self.step(xi_in, u_spike)
+        self.pi = self.policy()
+        cdf = torch.cumsum(self.pi, dim=-1)
+        a = (cdf < u_action.unsqueeze(-1)).sum(-1).clamp_(max=self.K - 1)
+        return a, self.pi
+
+    def policy(self) -> torch.Tensor:
+        """π = softmax(c_y R^π s̄), (B, K)."""
+        y = self.c.c_y * torch.bmm(self.R_pi, self.state.s_bar.unsqueeze(-1)).squeeze(-1)
+        return torch.softmax(y, dim=-1)
+
+    def update(self, G_rec: torch.Tensor, G_out: torch.Tensor, mask=None) -> None:
+        """End of an episode: Adam ascent on W^A (G_rec) and R^π (G_out); R^π += α_rout G_out."""
+        self.opt.grads["W"].copy_(G_rec)
+        self._zero_diag(self.opt.grads["W"])
+        self.opt.grads["R_pi"].copy_(G_out)
+        self.opt.step(mask)
+        if self.c.alpha_rout:
+            g = G_out if mask is None else G_out * mask.view(-1, 1, 1).to(G_out.dtype)
+            self.R_pi.add_(g, alpha=self.c.alpha_rout)
+
+
+class WorldModel(SpikingModule):
+    """M: (a, ξ_in) → (Δξ̂ = R^ξ s̄, r̂ = R^r s̄); learns W^M, R^ξ, R^r every awake step."""
+
+    def __init__(self, c: ModelConfig, adam: AdamConfig, D: int, K: int, rngs, device, dtype):
+        super().__init__(c, K + D, rngs, device, dtype)
+        self.K, self.D = K, D
+        z = np.zeros((len(rngs), 1, c.N))
+        self.R_xi = self._t(np.zeros((len(rngs), D, c.N)))
+        self.R_r = self._t(z)
+        self.opt = BatchedAdam(
+            {
+                "W": (self.W, c.lr_W),
+                "R_xi": (self.R_xi, c.lr_R_xi),
+                "R_r": (self.R_r, c.lr_R_r),
+            },
+            adam,
+        )
+        self._eye = torch.eye(K, device=device, dtype=dtype) * c.c_a
+
+    def predict(
+        self, action: torch.Tensor, xi_in: torch.Tensor, u_spike: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Step on [c_a onehot(a), ξ_in]; returns Δξ̂ (B, D) and r̂ (B,)."""
+        x = torch.cat([self._eye[action], xi_in], dim=-1)
+        s = self.step(x, u_spike)
+        dxi_hat = torch.bmm(self.R_xi, s.s_bar.unsqueeze(-1)).squeeze(-1)
+        r_hat = torch.bmm(self.R_r, s.s_bar.unsqueeze(-1)).reshape(self.B)
+        return dxi_hat, r_hat
+
+    def learn(self, eps_xi: torch.Tensor, eps_r: torch.Tensor, mask=None) -> None:
+        """One Adam ascent step of the world-model rule (SPEC §4) with errors ε_ξ, ε_r."""
+        st, g = self.state, self.opt.grads
+        post = model_post(eps_xi, eps_r, self.p(), self.R_xi, self.R_r, self.c.c_rec_r)
+        torch.mul(post.unsqueeze(-1), st.e.unsqueeze(-2), out=g["W"])  # G_rec
+        self._zero_diag(g["W"])
+        torch.mul(eps_xi.unsqueeze(-1), st.s_bar.unsqueeze(-2), out=g["R_xi"])  # G_ξ
+        torch.mul(eps_r.view(-1, 1, 1), st.s_bar.unsqueeze(-2), out=g["R_r"])  # G_r
+        self.opt.step(mask)

@@ -1,0 +1,196 @@
+"""The two local learning rules, as pure functions over batched tensors (SPEC §4, §5).
+
+Shapes: B realizations, N neurons, D world variables, K actions. Every gradient here is an
+*ascent* direction (Adam runs with ``maximize=True``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+
+
+def model_targets(
+    xi: torch.Tensor, xi_next: torch.Tensor, delta_clip: float | None
+) -> torch.Tensor:
+    """Δξ* = ξ_{t+1} - ξ_t with components |Δξ*| > delta_clip set to 0 (teleports). (B, D)."""
+    d = xi_next - xi
+    if delta_clip is not None:
+        d = torch.where(d.abs() > delta_clip, torch.zeros_like(d), d)
+    return d
+
+
+def model_gradients(
+    eps_xi: torch.Tensor,
+    eps_r: torch.Tensor,
+    p: torch.Tensor,
+    e: torch.Tensor,
+    s_bar: torch.Tensor,
+    R_xi: torch.Tensor,
+    R_r: torch.Tensor,
+    c_rec_r: float,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The world-model rule (SPEC §4)::
+
+        G_rec = outer((R^ξᵀ ε_ξ + c_rec_r R^rᵀ ε_r) ⊙ p, e)
+        G_ξ   = outer(ε_ξ, s̄),   G_r = outer(ε_r, s̄)
+
+    Args: eps_xi (B, D), eps_r (B,), p, e, s_bar (B, N), R_xi (B, D, N), R_r (B, 1, N).
+    Returns G_rec (B, N, N) (diagonal not masked here), G_xi (B, D, N), G_r (B, 1, N).
+    """
+    post = model_post(eps_xi, eps_r, p, R_xi, R_r, c_rec_r)
+    G_rec = post.unsqueeze(-1) * e.unsqueeze(-2)
+    G_xi = eps_xi.unsqueeze(-1) * s_bar.unsqueeze(-2)
+    G_r = eps_r.unsqueeze(-1).unsqueeze(-1) * s_bar.unsqueeze(-2)
+    return G_rec, G_xi, G_r
+
+
+def model_post(eps_xi, eps_r, p, R_xi, R_r, c_rec_r: float) -> torch.Tensor:
+    """The postsynaptic factor of G_rec: (R^ξᵀ ε_ξ + c_rec_r R^rᵀ ε_r) ⊙ p, (B, N)."""
+    learn = torch.bmm(eps_xi.unsqueeze(1), R_xi).squeeze(1)
+    learn = learn + c_rec_r * eps_r.unsqueeze(-1) * R_r.squeeze(1)
+    return learn * p
+
+
+class PolicyTrace(NamedTuple):
+    """Online policy-gradient state (SPEC §5): traces F and aggregates G."""
+
+    F_rec: torch.Tensor  # (B, N, N)
+    F_out: torch.Tensor  # (B, K, N)
+    G_rec: torch.Tensor  # (B, N, N)
+    G_out: torch.Tensor  # (B, K, N)
+
+
+def policy_factors(
+    action: torch.Tensor, pi: torch.Tensor, p: torch.Tensor, R_pi: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """δ = onehot(a) - π (B, K) and the postsynaptic factor (R^πᵀ δ) ⊙ p (B, N)."""
+    delta = torch.nn.functional.one_hot(action, pi.shape[-1]).to(pi.dtype) - pi
+    post = torch.bmm(delta.unsqueeze(1), R_pi).squeeze(1) * p
+    return delta, post
+
+
+def policy_trace_step(
+    tr: PolicyTrace,
+    delta: torch.Tensor,
+    post: torch.Tensor,
+    e: torch.Tensor,
+    s_bar: torch.Tensor,
+    r: torch.Tensor,
+    lam: float,
+) -> PolicyTrace:
+    """One step of the online form (SPEC §5)::
+
+        F_rec ← λ F_rec + outer(post, e);   F_out ← λ F_out + outer(δ, s̄)
+        G_rec += r F_rec;                   G_out += r F_out
+    """
+    F_rec = torch.baddbmm(tr.F_rec, post.unsqueeze(-1), e.unsqueeze(-2), beta=lam)
+    F_out = torch.baddbmm(tr.F_out, delta.unsqueeze(-1), s_bar.unsqueeze(-2), beta=lam)
+    rr = r.view(-1, 1, 1)
+    return PolicyTrace(F_rec, F_out, tr.G_rec + rr * F_rec, tr.G_out + rr * F_out)
+
+
+def discounted_future(r: torch.Tensor, lam: float) -> torch.Tensor:
+    """c_t = Σ_{t' ≥ t} λ^{t'-t} r_{t'} along dim 0 of r (T, B), by the reverse recursion."""
+    c = torch.empty_like(r)
+    acc = torch.zeros_like(r[0])
+    for t in range(r.shape[0] - 1, -1, -1):
+        acc = r[t] + lam * acc
+        c[t] = acc
+    return c
+
+
+def policy_aggregate(
+    post: torch.Tensor, pre: torch.Tensor, r: torch.Tensor, lam: float
+) -> torch.Tensor:
+    """The episode's aggregate in one product, exactly Σ_t r_t F_t of the online form::
+
+        G = Σ_t c_t outer(post_t, pre_t),  c_t = Σ_{t' ≥ t} λ^{t'-t} r_{t'}
+
+    Args: post (T, B, M), pre (T, B, N), r (T, B). Returns (B, M, N).
+    """
+    c = discounted_future(r, lam)
+    return torch.einsum("tbm,tbn->bmn", c.unsqueeze(-1) * post, pre)
+
+
+def discounted_future_segments(r: torch.Tensor, seg_end: torch.Tensor, lam: float) -> torch.Tensor:
+    """c_t per contiguous segment: c_t = r_t + λ c_{t+1}, restarted after each ``seg_end[t]``."""
+    c = torch.empty_like(r)
+    acc = torch.zeros_like(r[0])
+    for t in range(r.shape[0] - 1, -1, -1):
+        acc = r[t] + (0.0 if bool(seg_end[t]) else lam) * acc
+        c[t] = acc
+    return c
+
+
+class PolicyEvidence:
+    """The agent's evidence G over one or more traces (segments), online or re-ordered.
+
+    ``begin()`` starts a new trace (F ← 0); ``add()`` is one agent step; ``total()`` returns
+    (G_rec, G_out). With ``fast=True`` the steps are kept and G is one product per window
+    (:func:`policy_aggregate`, exact); with ``fast=False`` the online traces of
+    :func:`policy_trace_step` run every step.
+    """
+
+    def __init__(self, B, N, K, capacity, lam, fast, device, dtype):
+        self.B, self.N, self.K, self.lam, self.fast = B, N, K, lam, fast
+        self.capacity = capacity
+        kw = {"device": device, "dtype": dtype}
+        if fast:
+            self.post = torch.zeros(capacity, B, N, **kw)
+            self.pre = torch.zeros(capacity, B, N, **kw)
+            self.delta = torch.zeros(capacity, B, K, **kw)
+            self.s_bar = torch.zeros(capacity, B, N, **kw)
+            self.r = torch.zeros(capacity, B, **kw)
+            self.seg_end = torch.zeros(capacity, dtype=torch.bool)
+        else:
+            z = torch.zeros(B, N, N, **kw)
+            zo = torch.zeros(B, K, N, **kw)
+            self.trace = PolicyTrace(z, zo, z.clone(), zo.clone())
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget all evidence (G ← 0) and start a trace."""
+        self.n = 0
+        if self.fast:
+            self.seg_end.zero_()
+        else:
+            self.trace = PolicyTrace(*(t.zero_() for t in self.trace))
+
+    def begin(self) -> None:
+        """Start a new trace (F ← 0); the evidence gathered so far is kept."""
+        if self.fast:
+            if self.n:
+                self.seg_end[self.n - 1] = True
+        else:
+            self.trace = self.trace._replace(
+                F_rec=torch.zeros_like(self.trace.F_rec), F_out=torch.zeros_like(self.trace.F_out)
+            )
+
+    def add(self, delta, post, e, s_bar, r) -> None:
+        """One agent step: δ (B, K), post = (R^πᵀ δ) ⊙ p (B, N), e, s̄ (B, N), reward r (B,)."""
+        if self.fast:
+            if self.n >= self.capacity:
+                raise RuntimeError("PolicyEvidence capacity exceeded")
+            i = self.n
+            self.post[i], self.pre[i], self.delta[i], self.s_bar[i], self.r[i] = (
+                post, e, delta, s_bar, r
+            )
+            self.n += 1
+        else:
+            self.trace = policy_trace_step(self.trace, delta, post, e, s_bar, r, self.lam)
+
+    def total(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(G_rec (B, N, N), G_out (B, K, N)) of everything added since :meth:`clear`."""
+        if not self.fast:
+            return self.trace.G_rec, self.trace.G_out
+        n = self.n
+        if n == 0:
+            return (self.post.new_zeros(self.B, self.N, self.N),
+                    self.post.new_zeros(self.B, self.K, self.N))
+        c = discounted_future_segments(self.r[:n], self.seg_end[:n], self.lam)
+        cw = c.unsqueeze(-1)
+        G_rec = torch.einsum("tbm,tbn->bmn", cw * self.post[:n], self.pre[:n])
+        G_out = torch.einsum("tbk,tbn->bkn", cw * self.delta[:n], self.s_bar[:n])
+        return G_rec, G_out

@@ -1,0 +1,85 @@
+"""Recording every internal variable of an episode (``--record``) into one ``.npz``.
+
+Per-step arrays are (T, B, ...) over all steps of the episode, start-up or warm-up included;
+``xi`` has T + 1 entries (before each step and after the last). Agent entries are NaN where
+the agent network is not stepped (awake start-up); ``action`` is -1 where the agent did
+not act (NOOP applied). Weights are saved at the start and, with suffix ``.end``, after the
+end-of-episode update.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+AGENT_VARS = ("v", "s", "s_hat", "e", "s_bar")
+WEIGHTS = {
+    "agent": ("W", "W_in", "R_pi"),
+    "model": ("W", "W_in", "R_xi", "R_r"),
+}
+
+
+def _np(t: torch.Tensor) -> np.ndarray:
+    return t.detach().to("cpu", torch.float64).numpy().copy()
+
+
+class Recorder:
+    """Collects one episode's variables; :meth:`save` writes them to ``.npz``."""
+
+    def __init__(self) -> None:
+        self.steps: dict[str, list[np.ndarray]] = defaultdict(list)
+        self.data: dict[str, np.ndarray] = {}
+
+    def weights(self, sys, suffix: str = "") -> None:
+        for mod_name, names in WEIGHTS.items():
+            mod = getattr(sys, mod_name)
+            for n in names:
+                self.data[f"{mod_name}.{n}{suffix}"] = _np(getattr(mod, n))
+        if not suffix:
+            spec = sys.spec
+            D = spec.dim
+            nan = np.full(D, np.nan)
+            self.data["world.xi_offset"] = np.asarray(spec.xi_offset, float)
+            self.data["world.xi_scale"] = np.asarray(spec.xi_scale, float)
+            self.data["world.xi_low"] = nan if spec.xi_low is None else np.asarray(spec.xi_low)
+            self.data["world.xi_high"] = nan if spec.xi_high is None else np.asarray(spec.xi_high)
+            dc = sys.delta_clip
+            self.data["world.delta_clip"] = np.array(np.nan if dc is None else dc)
+
+    def step(self, sys, xi, action, reward, pi, dxi_hat, r_hat, agent_stepped: bool) -> None:
+        """One step: ξ before it, the action (None: agent did not act), and both modules."""
+        a_st, m_st = sys.agent.state, sys.model.state
+        for n in AGENT_VARS:
+            val = _np(getattr(a_st, n))
+            self.steps[f"agent.{n}"].append(val if agent_stepped else np.full_like(val, np.nan))
+        K = sys.spec.n_actions
+        self.steps["agent.pi"].append(
+            _np(pi) if agent_stepped and pi is not None else np.full((sys.B, K), np.nan)
+        )
+        for n in AGENT_VARS:
+            self.steps[f"model.{n}"].append(_np(getattr(m_st, n)))
+        self.steps["model.dxi_hat"].append(_np(dxi_hat))
+        self.steps["model.r_hat"].append(_np(r_hat))
+        self.steps["xi"].append(_np(xi))
+        act = np.full(sys.B, -1, np.int64) if action is None else action.cpu().numpy()
+        self.steps["action"].append(act.astype(np.int64))
+        self.steps["reward"].append(_np(reward))
+
+    def final(self, sys, xi) -> None:
+        """The world state after the last step (the T + 1-th ``xi``)."""
+        self.steps["xi"].append(_np(xi))
+        self.data["n_startup"] = np.array(sys.cfg.phases.T_startup)
+
+    def set(self, name: str, value: np.ndarray) -> None:
+        self.data[name] = np.asarray(value)
+
+    def save(self, path: Path) -> None:
+        out = {k: np.stack(v) for k, v in self.steps.items()}
+        out.update(self.data)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez_compressed(tmp, **out)
+        tmp.replace(path)

@@ -1,0 +1,231 @@
+"""The loop over games: awake game, then dreams; metrics, records, checkpoints, weights.
+
+``train(cfg, out_dir)`` runs one condition (B realizations as a batch) into a run directory
+(see :mod:`biodream.runs`). ``train(..., resume=True)`` continues it from its last
+checkpoint; since every random draw is keyed by (seed, realization, game), a resumed run
+writes exactly the rows the uninterrupted run would have written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file
+
+from .config import Config
+from .phases import GameResult, System, awake, dream
+from .recording import Recorder
+from .runs import RunDir, RunError, atomic_save_tensors, atomic_write_text
+from .worlds import make_world
+
+
+class TrainingDiverged(RuntimeError):
+    """Weights became NaN or infinite; the last good checkpoint is kept."""
+
+
+def build_system(cfg: Config) -> System:
+    """The B realizations of ``cfg``: worlds seeded from (seed, realization), networks."""
+    from .phases import Streams
+
+    streams = Streams(cfg.seed, [cfg.realization_offset + b for b in range(cfg.realizations)])
+    worlds = [
+        make_world(cfg.world, streams.world_seed(b), **cfg.world_options)
+        for b in range(cfg.realizations)
+    ]
+    return System.build(cfg, worlds[0].spec, worlds)
+
+
+# ----------------------------------------------------------------------------- checkpoints
+
+STATE_TENSORS = {
+    "agent": ("W", "W_in", "R_pi"),
+    "model": ("W", "W_in", "R_xi", "R_r"),
+}
+
+
+def save_checkpoint(run: RunDir, sys: System, games_done: int) -> None:
+    """Everything needed to go on after ``games_done`` games, written atomically."""
+    t: dict[str, torch.Tensor] = {}
+    for mod_name, names in STATE_TENSORS.items():
+        mod = getattr(sys, mod_name)
+        for n in names:
+            t[f"{mod_name}.{n}"] = getattr(mod, n)
+        for k, v in mod.opt.state_tensors().items():
+            t[f"{mod_name}.{k}"] = v
+    t["xi_min"], t["xi_max"], t["xi_start"] = sys.xi_min, sys.xi_max, sys.xi_start
+    t["interactions"] = torch.as_tensor(sys.interactions)
+    exact = True
+    for b, w in enumerate(sys.worlds):
+        try:
+            t[f"world.{b}"] = torch.frombuffer(bytearray(w.get_state()), dtype=torch.uint8)
+        except NotImplementedError:
+            exact = False
+    run.checkpoint.mkdir(exist_ok=True)
+    meta = {"games_done": str(games_done), "exact_world": str(exact)}
+    atomic_save_tensors(run.checkpoint / "state.safetensors", t, meta)
+    atomic_write_text(run.checkpoint / "state.json", json.dumps(
+        {"games_done": games_done, "exact_world": exact}) + "\n")
+
+
+def load_checkpoint(run: RunDir, sys: System) -> int:
+    """Restore ``sys`` from the run's checkpoint; returns the number of games done."""
+    path = run.checkpoint / "state.safetensors"
+    if not path.exists():
+        return 0
+    try:
+        t = load_file(str(path))
+        from safetensors import safe_open
+
+        with safe_open(str(path), "pt") as f:
+            meta = f.metadata() or {}
+        games_done = int(meta["games_done"])
+    except (SafetensorError, OSError, KeyError, ValueError) as err:
+        raise RunError(f"{path}: broken checkpoint ({err}); delete it to start over") from None
+    try:
+        for mod_name, names in STATE_TENSORS.items():
+            mod = getattr(sys, mod_name)
+            for n in names:
+                getattr(mod, n).copy_(t[f"{mod_name}.{n}"])
+            prefix = f"{mod_name}."
+            mod.opt.load_state_tensors(
+                {k[len(prefix):]: v for k, v in t.items() if k.startswith(prefix)}
+            )
+        for name in ("xi_min", "xi_max", "xi_start"):
+            getattr(sys, name).copy_(t[name])
+        sys.interactions = t["interactions"].numpy().astype(np.int64).copy()
+        for b, w in enumerate(sys.worlds):
+            if f"world.{b}" in t:
+                w.set_state(bytes(t[f"world.{b}"].numpy().tobytes()))
+    except (KeyError, RuntimeError) as err:
+        raise RunError(f"{path}: checkpoint does not match this run ({err})") from None
+    return games_done
+
+
+# ----------------------------------------------------------------------------- the loop
+
+
+def _rows(cfg: Config, sys: System, game: int, res: GameResult, dream_ret) -> list[dict]:
+    rows = []
+    for b in range(cfg.realizations):
+        rows.append({
+            "realization": cfg.realization_offset + b,
+            "seed": cfg.seed,
+            "game": game,
+            "interactions": int(sys.interactions[b]),
+            "reward": float(res.reward[b]),
+            "model_xi_error": float(res.model_xi_error[b]),
+            "model_r_error": float(res.model_r_error[b]),
+            "entropy": float(res.entropy[b]),
+            "agent_rate": float(res.agent_rate[b]),
+            "model_rate": float(res.model_rate[b]),
+            "dream_return": None if dream_ret is None else float(dream_ret[b]),
+            "steps": int(res.steps[b]),
+        })
+    return rows
+
+
+def _check_finite(sys: System, game: int) -> None:
+    for mod_name, names in STATE_TENSORS.items():
+        for n in names:
+            w = getattr(getattr(sys, mod_name), n)
+            if not bool(torch.isfinite(w).all()):
+                raise TrainingDiverged(
+                    f"game {game}: {mod_name}.{n} became NaN or infinite "
+                    "(lower the learning rates?); the last good checkpoint is kept"
+                )
+
+
+def play_game(sys: System, game: int, run: RunDir | None = None):
+    """One awake game and its dreams; records the game (and its first dream) if asked."""
+    cfg = sys.cfg
+    record = game in cfg.record and run is not None
+    rec = Recorder() if record else None
+    res = awake(sys, game, rec)
+    if rec is not None:
+        rec.save(run.records / f"game_{game}.npz")
+    dream_ret = None
+    if cfg.phases.n_dreams and game >= cfg.agent.start_learn:
+        dream_ret = np.zeros(cfg.realizations)
+        for k in range(cfg.phases.n_dreams):
+            drec = Recorder() if record and k == 0 else None
+            dream_ret += dream(sys, game, k, drec)
+            if drec is not None:
+                drec.save(run.records / f"dream_{game}.npz")
+    return res, dream_ret
+
+
+def train(cfg: Config, out_dir: Path, progress: bool = True, resume: bool = False) -> Path:
+    """Run (or, with ``resume``, continue) one condition into ``out_dir``; returns it."""
+    run = RunDir.create(Path(out_dir), cfg, resume=resume)
+    if run.done:
+        return run.path
+    sys = build_system(cfg)
+    start = load_checkpoint(run, sys) if resume else 0
+    run.truncate_metrics(start)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.games, initial=start, unit="game", desc=run.path.name,
+                   dynamic_ncols=True)
+    recent: deque[float] = deque(maxlen=50)
+    stop = {"now": False}
+
+    def _interrupt(signum, frame):  # Ctrl-C: finish the game, checkpoint, stop
+        if stop["now"]:
+            raise KeyboardInterrupt
+        stop["now"] = True
+
+    old = None
+    try:
+        old = signal.signal(signal.SIGINT, _interrupt)
+    except ValueError:  # not the main thread
+        pass
+    game = start
+    try:
+        for game in range(start, cfg.games):
+            res, dream_ret = play_game(sys, game, run)
+            _check_finite(sys, game)
+            run.append_metrics(_rows(cfg, sys, game, res, dream_ret))
+            recent.append(float(np.mean(res.reward)))
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(reward=f"{np.mean(recent):+.2f}")
+            if (game + 1) % cfg.checkpoint_every == 0 or game + 1 == cfg.games or stop["now"]:
+                save_checkpoint(run, sys, game + 1)
+            if stop["now"]:
+                raise KeyboardInterrupt
+        save_weights(run, sys)
+        run.mark_done()
+    finally:
+        if bar is not None:
+            bar.close()
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
+    return run.path
+
+
+def save_weights(run: RunDir, sys: System) -> None:
+    t = {}
+    for mod_name, names in STATE_TENSORS.items():
+        for n in names:
+            t[f"{mod_name}.{n}"] = getattr(getattr(sys, mod_name), n)
+    atomic_save_tensors(run.path / "weights.safetensors", t)
+
+
+def load_weights(path: Path) -> dict[str, torch.Tensor]:
+    try:
+        return load_file(str(path))
+    except (SafetensorError, OSError) as err:
+        raise RunError(f"{path}: cannot read weights ({err})") from None
+
+
+def finite(x: float) -> bool:
+    return not (math.isnan(x) or math.isinf(x))

@@ -1,0 +1,86 @@
+"""The world interface: what the networks see of an environment, and nothing more.
+
+A world turns an environment's observation into the world state ξ (a small float vector,
+in the world's raw units, e.g. RAM bytes), maps the agent's K discrete actions to the
+environment's, gives the valid range of ξ and draws frames: the real one, and one drawn
+from a (possibly dreamed) ξ.  The networks only ever read ``xi_in = (xi - xi_offset) /
+xi_scale`` (about [0, 1]).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class WorldError(ValueError):
+    """A world that cannot be made (unknown name, bad option, missing file)."""
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """Static facts of a world, shared by all its realizations."""
+
+    name: str
+    action_names: tuple[str, ...]
+    """The agent's K actions; index 0 must be the world's NOOP."""
+    xi_names: tuple[str, ...]
+    """The D world variables."""
+    xi_offset: np.ndarray
+    """(D,) subtracted from ξ before it enters a network."""
+    xi_scale: np.ndarray
+    """(D,) ξ_in = (ξ - offset) / scale, about [0, 1]."""
+    xi_low: np.ndarray | None
+    """(D,) valid range of ξ (dreams are clipped to it), None: the range observed awake."""
+    xi_high: np.ndarray | None
+    delta_clip: float | None
+    """Model targets with |Δξ*| above this are set to 0 (teleports); None: never."""
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.action_names)
+
+    @property
+    def dim(self) -> int:
+        return len(self.xi_names)
+
+
+class World(ABC):
+    """One realization's environment. Make several for a batch: they share nothing."""
+
+    spec: WorldSpec
+
+    @abstractmethod
+    def reset(self) -> np.ndarray:
+        """Start a new episode; returns ξ_0 (D,) float64."""
+
+    @abstractmethod
+    def step(self, action: int) -> tuple[np.ndarray, float, bool]:
+        """Apply agent action ``action`` (0..K-1); returns (ξ_next, reward, episode_over)."""
+
+    @abstractmethod
+    def frame(self) -> np.ndarray:
+        """The current real frame as uint8 (H, W) or (H, W, 3)."""
+
+    def draw(self, xi: np.ndarray) -> np.ndarray:
+        """A frame drawn from a world state ξ (used to watch dreams). Default: a bar chart."""
+        D = len(xi)
+        img = np.zeros((64, 8 * D), np.uint8)
+        lo = self.spec.xi_low if self.spec.xi_low is not None else np.zeros(D)
+        hi = self.spec.xi_high if self.spec.xi_high is not None else np.ones(D)
+        frac = np.clip((np.asarray(xi) - lo) / np.maximum(hi - lo, 1e-9), 0, 1)
+        for k in range(D):
+            img[64 - int(frac[k] * 63) - 1 :, 8 * k + 1 : 8 * k + 7] = 255
+        return img
+
+    def get_state(self) -> bytes:
+        """Serialized environment state (random streams included), for exact resume."""
+        raise NotImplementedError(f"{type(self).__name__} cannot be checkpointed")
+
+    def set_state(self, state: bytes) -> None:
+        raise NotImplementedError(f"{type(self).__name__} cannot be checkpointed")
+
+    def close(self) -> None:
+        """Free the environment."""
