@@ -1,0 +1,281 @@
+"""The ``biodream`` command line: a thin layer over the library.
+
+Every user error (unknown world, bad value, broken file) ends in one line on stderr and
+exit code 2; nothing already written is changed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from . import config as C
+
+
+class UserError(Exception):
+    """An error to show as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage dump
+        raise UserError(f"{self.prog}: {message}")
+
+
+def _formatter(prog):
+    return argparse.ArgumentDefaultsHelpFormatter(prog, max_help_position=32, width=100)
+
+
+def _records(text: str) -> list[int]:
+    try:
+        games = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected games like 0,25 (got {text!r})") from None
+    if any(g < 0 for g in games):
+        raise argparse.ArgumentTypeError("record games must be >= 0")
+    return games
+
+
+def _nonneg(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer (got {text!r})") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0 (got {v})")
+    return v
+
+
+def _positive(text: str) -> int:
+    v = _nonneg(text)
+    if v == 0:
+        raise argparse.ArgumentTypeError("must be >= 1 (got 0)")
+    return v
+
+
+def add_condition_options(p: argparse.ArgumentParser, *, world: bool = True) -> None:
+    """Options shared by commands that build a Config."""
+    if world:
+        p.add_argument("--world", default=None, help="world to play (see `biodream worlds`); "
+                       "default pong-ram")
+    p.add_argument("--preset", default=C.DEFAULT_PRESET, help=f"parameter preset: "
+                   f"{', '.join(C.PRESETS)}")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any parameter, e.g. --set model.lr_W=0.002 (repeatable; "
+                   "see `biodream params`)")
+    p.add_argument("--seed", type=_nonneg, default=None, help="root seed (default 0)")
+    p.add_argument("--device", default=None, help="torch device: cpu, cuda, cuda:1")
+    p.add_argument("--dtype", choices=["float32", "float64"], default=None,
+                   help="network precision (default float32)")
+    p.add_argument("--threads", type=_positive, default=None,
+                   help="torch CPU threads (default: 1 per process)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="biodream", formatter_class=_formatter, description=(
+        "Dreaming and planning in recurrent spiking networks (Capone & Paolucci): "
+        "an agent and a world model of LIF neurons learning online with local rules."))
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    t = sub.add_parser("train", help="train one condition (B realizations as a batch)",
+                       formatter_class=_formatter,
+                       description="Train one condition and write a run directory: config.json, "
+                       "metrics.csv, weights.safetensors, reward.png, records/.")
+    t.add_argument("--realizations", "-B", type=_positive, default=None,
+                   help="independent realizations, run as a batch (default 1)")
+    t.add_argument("--games", type=_nonneg, default=None, help="awake games (default 2000)")
+    t.add_argument("--dreams", type=_nonneg, default=None,
+                   help="dreams after each game, SPEC n_dreams (default 1; 0: no dreaming)")
+    t.add_argument("--plan", type=_nonneg, default=None, metavar="N_FUT",
+                   help="online planning horizon n_fut (default 0: no planning)")
+    t.add_argument("--dream-init", choices=["random", "start"], default=None,
+                   help="dream ξ_0: uniform in the observed range, or the last game's start")
+    t.add_argument("--start-learn", type=_nonneg, default=None,
+                   help="games before the agent learns (default 50)")
+    t.add_argument("--no-awake-learning", action="store_true",
+                   help="policy gradient only in dreams/planning (Fig 2D)")
+    t.add_argument("--no-dream-learning", action="store_true",
+                   help="no policy gradient from dreams/planning")
+    t.add_argument("--freeze-model-after", type=_nonneg, default=None, metavar="K",
+                   help="model stops learning after K interactions (Fig 2E)")
+    t.add_argument("--stochastic", action="store_true", help="Bernoulli spiking in both modules")
+    t.add_argument("--online-agent", action="store_true",
+                   help="agent evidence by the per-step online traces instead of the exact "
+                   "one-product-per-episode form (slower, same numbers)")
+    t.add_argument("--record", type=_records, default=None, metavar="G1,G2",
+                   help="record every variable of these games (and their first dream)")
+    t.add_argument("--checkpoint-every", type=_positive, default=None,
+                   help="games between checkpoints (default 50)")
+    t.add_argument("--out", default=None, help="run directory (default runs/<world>__<time>)")
+    t.add_argument("--resume", metavar="RUN_DIR", default=None,
+                   help="continue the run in RUN_DIR from its last checkpoint")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_condition_options(t)
+
+    sub.add_parser("params", help="list every parameter with its preset values",
+                   formatter_class=_formatter)
+    sub.add_parser("worlds", help="list the worlds", formatter_class=_formatter)
+    return p
+
+
+def _make_config(a: argparse.Namespace) -> C.Config:
+    sets = list(a.overrides)
+    flag_sets = {
+        "phases.n_dreams": a.dreams,
+        "phases.n_fut": a.plan,
+        "phases.dream_init": a.dream_init,
+        "agent.start_learn": a.start_learn,
+        "model.freeze_after": a.freeze_model_after,
+        "checkpoint_every": a.checkpoint_every,
+    }
+    pre = [f"{k}={v}" for k, v in flag_sets.items() if v is not None]
+    if a.no_awake_learning:
+        pre.append("agent.learn_awake=false")
+    if a.no_dream_learning:
+        pre.append("agent.learn_dream=false")
+    if a.stochastic:
+        pre += ["agent.stochastic=true", "model.stochastic=true"]
+    if a.online_agent:
+        pre.append("agent_fast=false")
+    return C.resolve(
+        a.preset, pre + sets, world=a.world, realizations=a.realizations, games=a.games,
+        seed=a.seed, device=a.device, dtype=a.dtype, record=a.record,
+    )
+
+
+def _check_device(cfg: C.Config) -> None:
+    import torch
+
+    if cfg.device.startswith("cuda") and not torch.cuda.is_available():
+        raise UserError(f"device {cfg.device!r} asked for but CUDA is not available here")
+    if cfg.device.startswith("mps") and not torch.backends.mps.is_available():
+        raise UserError(f"device {cfg.device!r} asked for but MPS is not available here")
+
+
+def _threads(n: int | None) -> None:
+    import torch
+
+    torch.set_num_threads(n or 1)
+
+
+def cmd_train(a: argparse.Namespace) -> int:
+    from .runs import read_config
+    from .training import train
+    from .worlds import WORLDS
+
+    _threads(a.threads)
+    if a.resume:
+        run_dir = Path(a.resume)
+        cfg = read_config(run_dir)
+        changed = [k for k in ("world", "realizations", "games", "dreams", "plan", "record")
+                   if getattr(a, k, None) is not None] + (["--set"] if a.overrides else [])
+        if changed:
+            raise UserError(f"--resume continues the saved config; drop {', '.join(changed)}")
+    else:
+        cfg = _make_config(a)
+        if cfg.world not in WORLDS and not cfg.world.startswith("gym:"):
+            raise UserError(f"unknown world {cfg.world!r} (valid: {', '.join(WORLDS)}, gym:<EnvId>)")
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        run_dir = Path(a.out) if a.out else Path("runs") / f"{cfg.world.replace(':', '-')}__{stamp}"
+    _check_device(cfg)
+    t0 = time.time()
+    path = train(cfg, run_dir, progress=not a.no_progress, resume=bool(a.resume))
+    took = time.time() - t0
+    plot = _reward_plot(path)
+    print(f"run directory: {path}  ({took:.1f} s)")
+    if plot:
+        print(f"reward plot:   {plot}")
+    _summary(path)
+    return 0
+
+
+def _reward_plot(run_dir: Path) -> Path | None:
+    try:
+        from .figures import plot_run
+    except ImportError:
+        return None
+    return plot_run(run_dir)
+
+
+def _summary(run_dir: Path) -> None:
+    import csv
+
+    import numpy as np
+
+    path = Path(run_dir) / "metrics.csv"
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return
+    games = sorted({int(r["game"]) for r in rows})
+    k = max(1, min(50, len(games) // 4 or 1))
+    first = [float(r["reward"]) for r in rows if int(r["game"]) in games[:k]]
+    last = [float(r["reward"]) for r in rows if int(r["game"]) in games[-k:]]
+    print(f"mean reward: first {k} games {np.mean(first):+.3f}, last {k} games "
+          f"{np.mean(last):+.3f}")
+
+
+def cmd_params(a: argparse.Namespace) -> int:
+    rows = []
+    cfgs = {name: C.resolve(name) for name in C.PRESETS}
+
+    def get(cfg, key):
+        node = cfg
+        for part in key.split("."):
+            node = getattr(node, part)
+        return node
+
+    def describe(key):
+        model = C.Config
+        parts = key.split(".")
+        for part in parts[:-1]:
+            model = model.model_fields[part].annotation
+        return model.model_fields[parts[-1]].description or ""
+
+    for key in C.known_keys():
+        vals = [str(get(cfgs[n], key)) for n in C.PRESETS]
+        rows.append((key, *vals, describe(key)))
+    head = ("parameter", *C.PRESETS, "meaning")
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head) - 1)]
+    for r in [head, *rows]:
+        print("  ".join(c.ljust(w) for c, w in zip(r[:-1], widths, strict=False)) + "  " + r[-1])
+    return 0
+
+
+def cmd_worlds(a: argparse.Namespace) -> int:
+    from .worlds import WORLDS
+
+    for name, desc in WORLDS.items():
+        print(f"{name:16s} {desc}")
+    print(f"{'gym:<EnvId>':16s} any Gymnasium env with discrete actions (e.g. gym:CartPole-v1)")
+    return 0
+
+
+COMMANDS = {"train": cmd_train, "params": cmd_params, "worlds": cmd_worlds}
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .runs import RunError
+    from .training import TrainingDiverged
+    from .worlds.base import WorldError
+
+    os.environ.setdefault("PYTHONWARNINGS", "ignore")
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except (UserError, C.ConfigError, RunError, WorldError, TrainingDiverged) as err:
+        print(f"biodream: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("biodream: interrupted; the last checkpoint is kept (continue with --resume)",
+              file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,159 @@
+"""The `biodream` commands run as a user runs them: a subprocess, a tiny budget."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+TINY = ["--preset", "debug", "--no-progress"]
+_SCRIPT = Path(sys.executable).with_name("biodream")
+BIODREAM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "biodream.cli"]
+
+
+def run(*args, cwd=None):
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    return subprocess.run(
+        [sys.executable, "-m", "biodream.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=300,
+    )
+
+
+def one_line_error(p):
+    assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
+    lines = [
+        ln
+        for ln in p.stderr.splitlines()
+        if ln.strip() and "A.L.E" not in ln and "Stella" not in ln
+    ]
+    assert len(lines) == 1, p.stderr
+    assert "Traceback" not in p.stderr
+    return lines[0]
+
+
+def test_help_documents_every_option():
+    p = run("train", "--help")
+    assert p.returncode == 0
+    for opt in (
+        "--world",
+        "--realizations",
+        "--games",
+        "--dreams",
+        "--plan",
+        "--preset",
+        "--set",
+        "--seed",
+        "--device",
+        "--dtype",
+        "--out",
+        "--record",
+        "--resume",
+        "--no-awake-learning",
+        "--freeze-model-after",
+        "--dream-init",
+    ):
+        assert opt in p.stdout, opt
+
+
+@pytest.mark.parametrize(
+    "mode",
+    [
+        [],
+        ["--dreams", "0"],
+        ["--plan", "1", "--dreams", "0"],
+        ["--no-awake-learning", "--freeze-model-after", "10"],
+    ],
+)
+def test_train_smoke_awake_dream_plan(tmp_path, mode):
+    out = tmp_path / "run"
+    p = run("train", *TINY, "--games", "2", "-B", "2", "--record", "1", "--out", str(out), *mode)
+    assert p.returncode == 0, p.stderr
+    assert "run directory" in p.stdout
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["realizations"] == 2 and cfg["preset"] == "debug"
+    with open(out / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 4
+    for col in (
+        "realization",
+        "seed",
+        "game",
+        "interactions",
+        "reward",
+        "model_xi_error",
+        "model_r_error",
+        "entropy",
+        "agent_rate",
+        "model_rate",
+        "dream_return",
+    ):
+        assert col in rows[0]
+    assert rows[-1]["interactions"] == str(2 * cfg["phases"]["T"])
+    assert (out / "weights.safetensors").exists() and (out / "DONE").exists()
+    assert (out / "records" / "game_1.npz").exists()
+    if "--dreams" not in mode:
+        assert rows[-1]["dream_return"] != ""
+
+
+def test_set_overrides_are_saved(tmp_path):
+    out = tmp_path / "run"
+    p = run(
+        "train",
+        *TINY,
+        "--games",
+        "1",
+        "--set",
+        "model.lr_W=0.01",
+        "--set",
+        "agent.c_y=3",
+        "--out",
+        str(out),
+    )
+    assert p.returncode == 0, p.stderr
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["model"]["lr_W"] == 0.01 and cfg["agent"]["c_y"] == 3
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--world", "tetris"], "pong-ram"),
+        (["--preset", "nope"], "authors"),
+        (["--set", "model.lr_W=fast"], "model.lr_W"),
+        (["--set", "model.nonsense=1"], "unknown parameter"),
+        (["--set", "agent.N=0"], "agent.N"),
+        (["--games", "-3"], "games"),
+        (["--dtype", "float16"], "float32"),
+        (["--frobnicate"], "frobnicate"),
+        (["--device", "tpu"], "device"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(tmp_path, args, needle):
+    line = one_line_error(run("train", *TINY, "--games", "1", "--out", str(tmp_path / "x"), *args))
+    assert needle in line
+
+
+def test_out_dir_with_another_run_is_left_alone(tmp_path):
+    out = tmp_path / "run"
+    assert run("train", *TINY, "--games", "1", "--out", str(out)).returncode == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    line = one_line_error(run("train", *TINY, "--games", "1", "--seed", "7", "--out", str(out)))
+    assert "different run" in line
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert before == after
+
+
+def test_params_and_worlds_list():
+    p = run("params")
+    assert p.returncode == 0 and "model.lr_W" in p.stdout and "paper" in p.stdout
+    w = run("worlds")
+    assert w.returncode == 0 and "pong-ram" in w.stdout

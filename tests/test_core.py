@@ -1,0 +1,178 @@
+"""The core loop: exact re-orderings, determinism, batch independence, learning, records."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+import torch
+
+from biodream.config import resolve
+from biodream.phases import awake, dream
+from biodream.training import build_system, train
+
+SMALL = [
+    "agent.N=40",
+    "model.N=40",
+    "phases.T=15",
+    "phases.T_startup=3",
+    "phases.T_dream=8",
+    "phases.T_warmup=3",
+    "agent.start_learn=0",
+]
+
+
+def _rows(run):
+    with open(run / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _weights(sys):
+    return {n: getattr(sys.agent, n).clone() for n in ("W", "R_pi")} | {
+        "M" + n: getattr(sys.model, n).clone() for n in ("W", "R_xi", "R_r")
+    }
+
+
+@pytest.mark.parametrize("n_fut", [0, 2])
+def test_fast_agent_aggregate_equals_online_form(n_fut):
+    """The one-product-per-episode agent update equals the per-step online traces (SPEC §6)."""
+    out = []
+    for fast in (True, False):
+        cfg = resolve(
+            "authors",
+            SMALL + [f"phases.n_fut={n_fut}", f"agent_fast={fast}"],
+            world="toy-track",
+            realizations=3,
+            games=2,
+            dtype="float64",
+        )
+        sys = build_system(cfg)
+        awake(sys, 0)
+        dream(sys, 0, 0)
+        awake(sys, 1)
+        out.append(_weights(sys))
+    init = build_system(cfg)
+    assert not torch.allclose(out[0]["W"], init.agent.W)  # the agent did learn
+    for k in out[0]:
+        torch.testing.assert_close(out[0][k], out[1][k], rtol=1e-9, atol=1e-12)
+
+
+def test_same_command_same_metrics(tmp_path):
+    cfg = resolve("debug", world="pong-ram", realizations=2, games=3)
+    a = train(cfg, tmp_path / "a", progress=False)
+    b = train(cfg, tmp_path / "b", progress=False)
+    assert (a / "metrics.csv").read_text() == (b / "metrics.csv").read_text()
+    assert len(_rows(a)) == 6
+
+
+def test_realization_does_not_depend_on_batch(tmp_path):
+    """Realization 1 gives the same numbers alone as beside realizations 0 and 2."""
+    common = dict(world="toy-track", games=3, dtype="float64")
+    both = train(
+        resolve("authors", SMALL, realizations=3, **common), tmp_path / "b3", progress=False
+    )
+    alone = train(
+        resolve("authors", SMALL, realizations=1, realization_offset=1, **common),
+        tmp_path / "b1",
+        progress=False,
+    )
+    r3 = [r for r in _rows(both) if r["realization"] == "1"]
+    r1 = _rows(alone)
+    assert len(r1) == len(r3) == 3
+    for x, y in zip(r1, r3, strict=True):
+        for k in ("reward", "model_xi_error", "entropy", "dream_return"):
+            assert float(x[k]) == pytest.approx(float(y[k]), rel=1e-9, abs=1e-12), k
+
+
+def test_agent_learns_the_rewarded_action(tmp_path):
+    """Known answer: in toy-bandit only action 1 pays; P(action 1) must rise well above 1/3."""
+    cfg = resolve(
+        "authors",
+        [
+            "agent.N=100",
+            "model.N=20",
+            "phases.T=20",
+            "phases.T_startup=1",
+            "phases.n_dreams=0",
+            "agent.start_learn=0",
+            "agent.lr_R_pi=0.1",
+            "agent.lr_W=0.01",
+        ],
+        world="toy-bandit",
+        realizations=4,
+        games=40,
+    )
+    rows = _rows(train(cfg, tmp_path / "bandit", progress=False))
+    reward = lambda lo, hi: np.mean([float(r["reward"]) for r in rows if lo <= int(r["game"]) < hi])
+    first, last = reward(0, 5), reward(30, 40)
+    assert first < 9.0  # about 20/3 at chance
+    assert last > 12.0, (first, last)
+
+
+def test_model_prediction_error_falls_on_pong(tmp_path):
+    cfg = resolve(
+        "authors",
+        [
+            "agent.N=100",
+            "model.N=200",
+            "phases.n_dreams=0",
+            "agent.start_learn=1000",
+            "phases.T=40",
+        ],
+        world="pong-ram",
+        realizations=2,
+        games=12,
+    )
+    rows = _rows(train(cfg, tmp_path / "pong", progress=False))
+    err = lambda lo, hi: np.mean(
+        [float(r["model_xi_error"]) for r in rows if lo <= int(r["game"]) < hi]
+    )
+    assert err(8, 12) < 0.8 * err(0, 2), (err(0, 2), err(8, 12))
+
+
+def test_records_have_the_documented_shapes(tmp_path):
+    cfg = resolve(
+        "authors", SMALL + ["phases.n_fut=2"], world="pong-ram", realizations=2, games=2, record=[1]
+    )
+    run = train(cfg, tmp_path / "rec", progress=False)
+    g = np.load(run / "records" / "game_1.npz")
+    d = np.load(run / "records" / "dream_1.npz")
+    T, B, N, D, K = 18, 2, 40, 4, 3
+    for name in (
+        "agent.v",
+        "agent.s",
+        "agent.s_hat",
+        "agent.e",
+        "agent.s_bar",
+        "model.v",
+        "model.s",
+        "model.s_hat",
+        "model.e",
+        "model.s_bar",
+    ):
+        assert g[name].shape == (T, B, N), name
+    assert g["agent.pi"].shape == (T, B, K)
+    assert g["model.dxi_hat"].shape == (T, B, D) and g["model.r_hat"].shape == (T, B)
+    assert g["xi"].shape == (T + 1, B, D)
+    assert g["action"].shape == (T, B) and g["reward"].shape == (T, B)
+    assert (g["action"][:3] == -1).all() and np.isnan(g["agent.v"][:3]).all()
+    assert (g["action"][3:] >= 0).all() and np.isfinite(g["agent.v"][3:]).all()
+    assert g["agent.W"].shape == (B, N, N) and g["model.W_in"].shape == (B, N, K + D)
+    assert not np.allclose(g["model.W"], g["model.W.end"])  # the model learned
+    assert g["plan.xi"].shape[1:] == (B, 3, D) and len(g["plan.t"]) == g["plan.xi"].shape[0]
+    Td = 3 + 8
+    assert d["agent.s"].shape == (Td, B, N) and d["xi"].shape == (Td + 1, B, D)
+    assert (d["action"][:3] == -1).all() and (d["action"][3:] >= 0).all()
+    # a dream moves ξ by the model's own prediction, inside the valid range
+    step = np.clip(d["xi"][3:-1] + d["model.dxi_hat"][3:], 0, 255)
+    np.testing.assert_allclose(d["xi"][4:], step, rtol=1e-5, atol=1e-4)
+
+
+def test_weights_stay_finite_and_rates_are_sane(tmp_path):
+    cfg = resolve("authors", SMALL, world="pong-ram", realizations=1, games=2)
+    rows = _rows(train(cfg, tmp_path / "r", progress=False))
+    for r in rows:
+        assert 0 < float(r["model_rate"]) < 1
+        assert 0 <= float(r["agent_rate"]) < 1
+        assert -3 <= float(r["reward"]) <= 2
