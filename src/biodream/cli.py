@@ -58,65 +58,186 @@ def _positive(text: str) -> int:
 def add_condition_options(p: argparse.ArgumentParser, *, world: bool = True) -> None:
     """Options shared by commands that build a Config."""
     if world:
-        p.add_argument("--world", default=None, help="world to play (see `biodream worlds`); "
-                       "default pong-ram")
-    p.add_argument("--preset", default=C.DEFAULT_PRESET, help=f"parameter preset: "
-                   f"{', '.join(C.PRESETS)}")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override any parameter, e.g. --set model.lr_W=0.002 (repeatable; "
-                   "see `biodream params`)")
+        p.add_argument(
+            "--world", default=None, help="world to play (see `biodream worlds`); default pong-ram"
+        )
+    p.add_argument(
+        "--preset", default=C.DEFAULT_PRESET, help=f"parameter preset: {', '.join(C.PRESETS)}"
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override any parameter, e.g. --set model.lr_W=0.002 (repeatable; "
+        "see `biodream params`)",
+    )
     p.add_argument("--seed", type=_nonneg, default=None, help="root seed (default 0)")
     p.add_argument("--device", default=None, help="torch device: cpu, cuda, cuda:1")
-    p.add_argument("--dtype", choices=["float32", "float64"], default=None,
-                   help="network precision (default float32)")
-    p.add_argument("--threads", type=_positive, default=None,
-                   help="torch CPU threads (default: 1 per process)")
+    p.add_argument(
+        "--dtype",
+        choices=["float32", "float64"],
+        default=None,
+        help="network precision (default float32)",
+    )
+    p.add_argument(
+        "--threads", type=_positive, default=None, help="torch CPU threads (default: 1 per process)"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="biodream", formatter_class=_formatter, description=(
-        "Dreaming and planning in recurrent spiking networks (Capone & Paolucci): "
-        "an agent and a world model of LIF neurons learning online with local rules."))
+    p = _Parser(
+        prog="biodream",
+        formatter_class=_formatter,
+        description=(
+            "Dreaming and planning in recurrent spiking networks (Capone & Paolucci): "
+            "an agent and a world model of LIF neurons learning online with local rules."
+        ),
+    )
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
-    t = sub.add_parser("train", help="train one condition (B realizations as a batch)",
-                       formatter_class=_formatter,
-                       description="Train one condition and write a run directory: config.json, "
-                       "metrics.csv, weights.safetensors, reward.png, records/.")
-    t.add_argument("--realizations", "-B", type=_positive, default=None,
-                   help="independent realizations, run as a batch (default 1)")
+    t = sub.add_parser(
+        "train",
+        help="train one condition (B realizations as a batch)",
+        formatter_class=_formatter,
+        description="Train one condition and write a run directory: config.json, "
+        "metrics.csv, weights.safetensors, reward.png, records/.",
+    )
+    t.add_argument(
+        "--realizations",
+        "-B",
+        type=_positive,
+        default=None,
+        help="independent realizations, run as a batch (default 1)",
+    )
     t.add_argument("--games", type=_nonneg, default=None, help="awake games (default 2000)")
-    t.add_argument("--dreams", type=_nonneg, default=None,
-                   help="dreams after each game, SPEC n_dreams (default 1; 0: no dreaming)")
-    t.add_argument("--plan", type=_nonneg, default=None, metavar="N_FUT",
-                   help="online planning horizon n_fut (default 0: no planning)")
-    t.add_argument("--dream-init", choices=["random", "start"], default=None,
-                   help="dream ξ_0: uniform in the observed range, or the last game's start")
-    t.add_argument("--start-learn", type=_nonneg, default=None,
-                   help="games before the agent learns (default 50)")
-    t.add_argument("--no-awake-learning", action="store_true",
-                   help="policy gradient only in dreams/planning (Fig 2D)")
-    t.add_argument("--no-dream-learning", action="store_true",
-                   help="no policy gradient from dreams/planning")
-    t.add_argument("--freeze-model-after", type=_nonneg, default=None, metavar="K",
-                   help="model stops learning after K interactions (Fig 2E)")
+    t.add_argument(
+        "--dreams",
+        type=_nonneg,
+        default=None,
+        help="dreams after each game, SPEC n_dreams (default 1; 0: no dreaming)",
+    )
+    t.add_argument(
+        "--plan",
+        type=_nonneg,
+        default=None,
+        metavar="N_FUT",
+        help="online planning horizon n_fut (default 0: no planning)",
+    )
+    t.add_argument(
+        "--dream-init",
+        choices=["random", "start"],
+        default=None,
+        help="dream ξ_0: uniform in the observed range, or the last game's start",
+    )
+    t.add_argument(
+        "--start-learn",
+        type=_nonneg,
+        default=None,
+        help="games before the agent learns (default 50)",
+    )
+    t.add_argument(
+        "--no-awake-learning",
+        action="store_true",
+        help="policy gradient only in dreams/planning (Fig 2D)",
+    )
+    t.add_argument(
+        "--no-dream-learning", action="store_true", help="no policy gradient from dreams/planning"
+    )
+    t.add_argument(
+        "--freeze-model-after",
+        type=_nonneg,
+        default=None,
+        metavar="K",
+        help="model stops learning after K interactions (Fig 2E)",
+    )
     t.add_argument("--stochastic", action="store_true", help="Bernoulli spiking in both modules")
-    t.add_argument("--online-agent", action="store_true",
-                   help="agent evidence by the per-step online traces instead of the exact "
-                   "one-product-per-episode form (slower, same numbers)")
-    t.add_argument("--record", type=_records, default=None, metavar="G1,G2",
-                   help="record every variable of these games (and their first dream)")
-    t.add_argument("--checkpoint-every", type=_positive, default=None,
-                   help="games between checkpoints (default 50)")
+    t.add_argument(
+        "--online-agent",
+        action="store_true",
+        help="agent evidence by the per-step online traces instead of the exact "
+        "one-product-per-episode form (slower, same numbers)",
+    )
+    t.add_argument(
+        "--record",
+        type=_records,
+        default=None,
+        metavar="G1,G2",
+        help="record every variable of these games (and their first dream)",
+    )
+    t.add_argument(
+        "--checkpoint-every",
+        type=_positive,
+        default=None,
+        help="games between checkpoints (default 50)",
+    )
     t.add_argument("--out", default=None, help="run directory (default runs/<world>__<time>)")
-    t.add_argument("--resume", metavar="RUN_DIR", default=None,
-                   help="continue the run in RUN_DIR from its last checkpoint")
+    t.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        default=None,
+        help="continue the run in RUN_DIR from its last checkpoint",
+    )
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_condition_options(t)
 
-    sub.add_parser("params", help="list every parameter with its preset values",
-                   formatter_class=_formatter)
+    r = sub.add_parser(
+        "reproduce",
+        help="run every condition of a paper panel and draw it",
+        formatter_class=_formatter,
+        description="Run a panel's protocol (skipping conditions already "
+        "complete in --out, resuming unfinished ones), then draw its figure and "
+        "statistics. `biodream list` shows the panels.",
+    )
+    r.add_argument("panel", help="panel name, e.g. fig2c (see `biodream list`)")
+    r.add_argument(
+        "--realizations",
+        "-B",
+        type=_positive,
+        default=None,
+        help="realizations per condition (default: the panel's, 10)",
+    )
+    r.add_argument(
+        "--games",
+        type=_nonneg,
+        default=None,
+        help="games per realization (default: the panel's, 2000)",
+    )
+    r.add_argument(
+        "--out", default=None, help="directory of the panel's runs (default runs/<panel>)"
+    )
+    r.add_argument(
+        "--jobs", "-j", type=_positive, default=None, help="parallel processes (default: all cores)"
+    )
+    r.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_condition_options(r, world=False)
+
+    f = sub.add_parser(
+        "figure", help="redraw a panel from its saved runs", formatter_class=_formatter
+    )
+    f.add_argument("panel", help="panel name (see `biodream list`)")
+    f.add_argument("dir", help="the --out directory of `biodream reproduce`")
+
+    sub.add_parser(
+        "list", help="the paper's panels and what each reproduces", formatter_class=_formatter
+    )
+
+    b = sub.add_parser("bench", help="measure where the time goes", formatter_class=_formatter)
+    b.add_argument("--world", default="pong-ram", help="world to time")
+    b.add_argument("--batches", default="1,10", help="batch sizes B to time, comma-separated")
+    b.add_argument("--games", type=_positive, default=3, help="games timed per measurement")
+    b.add_argument("--large", default="2000,4000", help="large N to time (empty: none)")
+    b.add_argument("--no-oracle", action="store_true", help="skip the numpy oracle timing")
+    b.add_argument("--device", default="cpu", help="torch device")
+    b.add_argument("--dtype", choices=["float32", "float64"], default="float32")
+    b.add_argument("--threads", type=_positive, default=1, help="torch CPU threads")
+    b.add_argument("--out", default=None, help="also write the report to this file")
+
+    sub.add_parser(
+        "params", help="list every parameter with its preset values", formatter_class=_formatter
+    )
     sub.add_parser("worlds", help="list the worlds", formatter_class=_formatter)
     return p
 
@@ -141,8 +262,15 @@ def _make_config(a: argparse.Namespace) -> C.Config:
     if a.online_agent:
         pre.append("agent_fast=false")
     return C.resolve(
-        a.preset, pre + sets, world=a.world, realizations=a.realizations, games=a.games,
-        seed=a.seed, device=a.device, dtype=a.dtype, record=a.record,
+        a.preset,
+        pre + sets,
+        world=a.world,
+        realizations=a.realizations,
+        games=a.games,
+        seed=a.seed,
+        device=a.device,
+        dtype=a.dtype,
+        record=a.record,
     )
 
 
@@ -170,14 +298,19 @@ def cmd_train(a: argparse.Namespace) -> int:
     if a.resume:
         run_dir = Path(a.resume)
         cfg = read_config(run_dir)
-        changed = [k for k in ("world", "realizations", "games", "dreams", "plan", "record")
-                   if getattr(a, k, None) is not None] + (["--set"] if a.overrides else [])
+        changed = [
+            k
+            for k in ("world", "realizations", "games", "dreams", "plan", "record")
+            if getattr(a, k, None) is not None
+        ] + (["--set"] if a.overrides else [])
         if changed:
             raise UserError(f"--resume continues the saved config; drop {', '.join(changed)}")
     else:
         cfg = _make_config(a)
         if cfg.world not in WORLDS and not cfg.world.startswith("gym:"):
-            raise UserError(f"unknown world {cfg.world!r} (valid: {', '.join(WORLDS)}, gym:<EnvId>)")
+            raise UserError(
+                f"unknown world {cfg.world!r} (valid: {', '.join(WORLDS)}, gym:<EnvId>)"
+            )
         stamp = time.strftime("%Y%m%d-%H%M%S")
         run_dir = Path(a.out) if a.out else Path("runs") / f"{cfg.world.replace(':', '-')}__{stamp}"
     _check_device(cfg)
@@ -216,8 +349,9 @@ def _summary(run_dir: Path) -> None:
     k = max(1, min(50, len(games) // 4 or 1))
     first = [float(r["reward"]) for r in rows if int(r["game"]) in games[:k]]
     last = [float(r["reward"]) for r in rows if int(r["game"]) in games[-k:]]
-    print(f"mean reward: first {k} games {np.mean(first):+.3f}, last {k} games "
-          f"{np.mean(last):+.3f}")
+    print(
+        f"mean reward: first {k} games {np.mean(first):+.3f}, last {k} games {np.mean(last):+.3f}"
+    )
 
 
 def cmd_params(a: argparse.Namespace) -> int:
@@ -256,11 +390,96 @@ def cmd_worlds(a: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"train": cmd_train, "params": cmd_params, "worlds": cmd_worlds}
+def cmd_reproduce(a: argparse.Namespace) -> int:
+    from .experiments import get_panel, run_panel
+
+    panel = get_panel(a.panel)
+    _threads(a.threads)
+    if a.device:
+        _check_device(C.resolve(device=a.device))
+    extra = list(a.overrides)
+    if a.seed is not None:
+        extra.append(f"seed={a.seed}")
+    if a.dtype:
+        extra.append(f"dtype={a.dtype}")
+    out = Path(a.out) if a.out else Path("runs") / panel.name
+    t0 = time.time()
+    run_panel(
+        panel,
+        out,
+        realizations=a.realizations,
+        games=a.games,
+        preset=a.preset,
+        extra_overrides=extra,
+        jobs=a.jobs or (os.cpu_count() or 1),
+        device=a.device or "cpu",
+        progress=not a.no_progress,
+    )
+    print(f"{panel.name}: done in {time.time() - t0:.0f} s; figures and stats in {out}")
+    return 0
+
+
+def cmd_figure(a: argparse.Namespace) -> int:
+    from .experiments import redraw
+
+    if not Path(a.dir).is_dir():
+        raise UserError(f"{a.dir}: no such directory")
+    for p in redraw(a.panel, Path(a.dir)):
+        print(p)
+    return 0
+
+
+def cmd_list(a: argparse.Namespace) -> int:
+    from .experiments import list_panels
+
+    print(list_panels())
+    return 0
+
+
+def cmd_bench(a: argparse.Namespace) -> int:
+    from .bench import run_bench
+
+    def ints(text: str, what: str) -> tuple[int, ...]:
+        try:
+            vals = tuple(int(x) for x in text.split(",") if x.strip())
+        except ValueError:
+            raise UserError(f"--{what}: expected integers like 1,10 (got {text!r})") from None
+        if any(v < 1 for v in vals):
+            raise UserError(f"--{what}: values must be >= 1")
+        return vals
+
+    _check_device(C.resolve(device=a.device))
+    report = run_bench(
+        world=a.world,
+        batches=ints(a.batches, "batches") or (1,),
+        games=a.games,
+        device=a.device,
+        dtype=a.dtype,
+        large=ints(a.large, "large"),
+        oracle=not a.no_oracle,
+        threads=a.threads,
+    )
+    if a.out:
+        Path(a.out).write_text(report + "\n")
+    return 0
+
+
+COMMANDS = {
+    "train": cmd_train,
+    "params": cmd_params,
+    "worlds": cmd_worlds,
+    "reproduce": cmd_reproduce,
+    "figure": cmd_figure,
+    "list": cmd_list,
+    "bench": cmd_bench,
+}
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .experiments import ExperimentError
+    from .figures import FigureError
     from .runs import RunError
+    from .stats import StatsError
     from .training import TrainingDiverged
     from .worlds.base import WorldError
 
@@ -268,12 +487,23 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
-    except (UserError, C.ConfigError, RunError, WorldError, TrainingDiverged) as err:
+    except (
+        UserError,
+        C.ConfigError,
+        RunError,
+        WorldError,
+        TrainingDiverged,
+        ExperimentError,
+        FigureError,
+        StatsError,
+    ) as err:
         print(f"biodream: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("biodream: interrupted; the last checkpoint is kept (continue with --resume)",
-              file=sys.stderr)
+        print(
+            "biodream: interrupted; the last checkpoint is kept (continue with --resume)",
+            file=sys.stderr,
+        )
         return 130
 
 

@@ -234,7 +234,9 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
     return data
 
 
-def resolve(preset: str = DEFAULT_PRESET, overrides: list[str] | None = None, **fields: Any) -> Config:
+def resolve(
+    preset: str = DEFAULT_PRESET, overrides: list[str] | None = None, **fields: Any
+) -> Config:
     """Preset → explicit fields → ``--set`` overrides, validated. The usual way to make a Config."""
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r} (valid: {', '.join(PRESETS)})")

@@ -67,7 +67,7 @@ class BatchedAdam:
         keep = mask.tolist()
         if not any(keep):
             return
-        for k, views in self.views.items():
+        for views in self.views.values():
             for b, v in enumerate(views):
                 if not keep[b]:
                     v.grad = None
@@ -94,9 +94,9 @@ class BatchedAdam:
                 continue
             for b, v in enumerate(views):
                 self.opt.state[v] = {
-                    f: data[f"{k}.adam.{f}"][b].clone().to(
-                        v.device, torch.float32 if f == "step" else v.dtype
-                    )
+                    f: data[f"{k}.adam.{f}"][b]
+                    .clone()
+                    .to(v.device, torch.float32 if f == "step" else v.dtype)
                     for f in ("exp_avg", "exp_avg_sq", "step")
                 }
 

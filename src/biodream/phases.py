@@ -69,9 +69,20 @@ class System:
         agent = Agent(cfg.agent, cfg.adam, D, K, streams.rngs(INIT, 0), device, dtype)
         model = WorldModel(cfg.model, cfg.adam, D, K, streams.rngs(INIT, 1), device, dtype)
         big = torch.full((B, D), float("inf"), dtype=dtype, device=device)
-        return cls(cfg, spec, worlds, agent, model, streams, device, dtype,
-                   interactions=np.zeros(B, np.int64), xi_min=big.clone(), xi_max=-big,
-                   xi_start=torch.zeros(B, D, dtype=dtype, device=device))
+        return cls(
+            cfg,
+            spec,
+            worlds,
+            agent,
+            model,
+            streams,
+            device,
+            dtype,
+            interactions=np.zeros(B, np.int64),
+            xi_min=big.clone(),
+            xi_max=-big,
+            xi_start=torch.zeros(B, D, dtype=dtype, device=device),
+        )
 
     # -- small helpers -------------------------------------------------------------
     @property
@@ -89,7 +100,8 @@ class System:
         self._offset = self.tensor(self.spec.xi_offset)
         self._scale = self.tensor(self.spec.xi_scale)
         self.delta_clip = (
-            self.cfg.model.delta_clip if self.cfg.model.delta_clip is not None
+            self.cfg.model.delta_clip
+            if self.cfg.model.delta_clip is not None
             else self.spec.delta_clip
         )
 
@@ -97,7 +109,8 @@ class System:
         """Where dreamed ξ is kept: the world's valid range, else the range observed awake."""
         if self.spec.xi_low is not None:
             return self.tensor(self.spec.xi_low).expand(self.B, -1), self.tensor(
-                self.spec.xi_high).expand(self.B, -1)
+                self.spec.xi_high
+            ).expand(self.B, -1)
         return self.xi_min, self.xi_max
 
     def spike_uniforms(self, steps: int, *key: int) -> tuple[torch.Tensor | None, ...]:
@@ -113,8 +126,16 @@ class System:
 
     def evidence(self, capacity: int) -> PolicyEvidence:
         a = self.cfg.agent
-        return PolicyEvidence(self.B, a.N, self.spec.n_actions, max(capacity, 1), a.lam,
-                              self.cfg.agent_fast, self.device, self.dtype)
+        return PolicyEvidence(
+            self.B,
+            a.N,
+            self.spec.n_actions,
+            max(capacity, 1),
+            a.lam,
+            self.cfg.agent_fast,
+            self.device,
+            self.dtype,
+        )
 
     def agent_accumulate(self, ev: PolicyEvidence, a, pi, r) -> None:
         """Add one agent step to the evidence (SPEC §5)."""
@@ -247,7 +268,7 @@ def awake(sys: System, game: int, rec=None) -> GameResult:
             break
 
     if ev is not None or plan_ev is not None:
-        G_rec, G_out = (ev.total() if ev is not None else plan_ev.total())
+        G_rec, G_out = ev.total() if ev is not None else plan_ev.total()
         if ev is not None and plan_ev is not None:
             P_rec, P_out = plan_ev.total()
             G_rec, G_out = G_rec + P_rec, G_out + P_out
@@ -273,8 +294,17 @@ def awake(sys: System, game: int, rec=None) -> GameResult:
 # ----------------------------------------------------------------------------- imagination
 
 
-def imagine(sys: System, xi: torch.Tensor, n: int, ev: PolicyEvidence | None, u_act,
-            u_as=None, u_ms=None, rec=None, t0: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+def imagine(
+    sys: System,
+    xi: torch.Tensor,
+    n: int,
+    ev: PolicyEvidence | None,
+    u_act,
+    u_as=None,
+    u_ms=None,
+    rec=None,
+    t0: int = 0,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """n steps in the model's world: the agent acts on ξ, ξ ← clip(ξ + Δξ̂), evidence with r̂.
 
     Shared by dreams and planning. Returns the trajectory (B, n+1, D) and Σ r̂ (B,).
@@ -296,8 +326,9 @@ def imagine(sys: System, xi: torch.Tensor, n: int, ev: PolicyEvidence | None, u_
     return torch.stack(traj, dim=1), ret
 
 
-def plan(sys: System, xi: torch.Tensor, ev: PolicyEvidence | None, game: int, j: int,
-         n_fut: int) -> torch.Tensor:
+def plan(
+    sys: System, xi: torch.Tensor, ev: PolicyEvidence | None, game: int, j: int, n_fut: int
+) -> torch.Tensor:
     """Plan j of this game: save both networks' state, imagine n_fut steps from the real ξ,
     restore the state (paper §Planning). Evidence goes to ``ev`` in its own trace."""
     saved = (sys.agent.state, sys.agent.pi, sys.model.state)

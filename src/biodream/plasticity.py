@@ -82,8 +82,8 @@ def policy_trace_step(
 ) -> PolicyTrace:
     """One step of the online form (SPEC §5)::
 
-        F_rec ← λ F_rec + outer(post, e);   F_out ← λ F_out + outer(δ, s̄)
-        G_rec += r F_rec;                   G_out += r F_out
+    F_rec ← λ F_rec + outer(post, e);   F_out ← λ F_out + outer(δ, s̄)
+    G_rec += r F_rec;                   G_out += r F_out
     """
     F_rec = torch.baddbmm(tr.F_rec, post.unsqueeze(-1), e.unsqueeze(-2), beta=lam)
     F_out = torch.baddbmm(tr.F_out, delta.unsqueeze(-1), s_bar.unsqueeze(-2), beta=lam)
@@ -175,7 +175,11 @@ class PolicyEvidence:
                 raise RuntimeError("PolicyEvidence capacity exceeded")
             i = self.n
             self.post[i], self.pre[i], self.delta[i], self.s_bar[i], self.r[i] = (
-                post, e, delta, s_bar, r
+                post,
+                e,
+                delta,
+                s_bar,
+                r,
             )
             self.n += 1
         else:
@@ -187,8 +191,10 @@ class PolicyEvidence:
             return self.trace.G_rec, self.trace.G_out
         n = self.n
         if n == 0:
-            return (self.post.new_zeros(self.B, self.N, self.N),
-                    self.post.new_zeros(self.B, self.K, self.N))
+            return (
+                self.post.new_zeros(self.B, self.N, self.N),
+                self.post.new_zeros(self.B, self.K, self.N),
+            )
         c = discounted_future_segments(self.r[:n], self.seg_end[:n], self.lam)
         cw = c.unsqueeze(-1)
         G_rec = torch.einsum("tbm,tbn->bmn", cw * self.post[:n], self.pre[:n])

@@ -25,8 +25,18 @@ from safetensors.torch import save_file
 from .config import Config, ConfigError, build_config
 
 METRICS = (
-    "realization", "seed", "game", "interactions", "reward", "model_xi_error",
-    "model_r_error", "entropy", "agent_rate", "model_rate", "dream_return", "steps",
+    "realization",
+    "seed",
+    "game",
+    "interactions",
+    "reward",
+    "model_xi_error",
+    "model_r_error",
+    "entropy",
+    "agent_rate",
+    "model_rate",
+    "dream_return",
+    "steps",
 )
 
 
@@ -46,8 +56,9 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 def atomic_save_tensors(path: Path, tensors: dict[str, torch.Tensor], meta=None) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(tmp),
-              metadata=meta)
+    save_file(
+        {k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(tmp), metadata=meta
+    )
     with open(tmp, "rb") as f:
         os.fsync(f.fileno())
     os.replace(tmp, path)

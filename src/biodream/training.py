@@ -70,8 +70,10 @@ def save_checkpoint(run: RunDir, sys: System, games_done: int) -> None:
     run.checkpoint.mkdir(exist_ok=True)
     meta = {"games_done": str(games_done), "exact_world": str(exact)}
     atomic_save_tensors(run.checkpoint / "state.safetensors", t, meta)
-    atomic_write_text(run.checkpoint / "state.json", json.dumps(
-        {"games_done": games_done, "exact_world": exact}) + "\n")
+    atomic_write_text(
+        run.checkpoint / "state.json",
+        json.dumps({"games_done": games_done, "exact_world": exact}) + "\n",
+    )
 
 
 def load_checkpoint(run: RunDir, sys: System) -> int:
@@ -95,7 +97,7 @@ def load_checkpoint(run: RunDir, sys: System) -> int:
                 getattr(mod, n).copy_(t[f"{mod_name}.{n}"])
             prefix = f"{mod_name}."
             mod.opt.load_state_tensors(
-                {k[len(prefix):]: v for k, v in t.items() if k.startswith(prefix)}
+                {k[len(prefix) :]: v for k, v in t.items() if k.startswith(prefix)}
             )
         for name in ("xi_min", "xi_max", "xi_start"):
             getattr(sys, name).copy_(t[name])
@@ -114,20 +116,22 @@ def load_checkpoint(run: RunDir, sys: System) -> int:
 def _rows(cfg: Config, sys: System, game: int, res: GameResult, dream_ret) -> list[dict]:
     rows = []
     for b in range(cfg.realizations):
-        rows.append({
-            "realization": cfg.realization_offset + b,
-            "seed": cfg.seed,
-            "game": game,
-            "interactions": int(sys.interactions[b]),
-            "reward": float(res.reward[b]),
-            "model_xi_error": float(res.model_xi_error[b]),
-            "model_r_error": float(res.model_r_error[b]),
-            "entropy": float(res.entropy[b]),
-            "agent_rate": float(res.agent_rate[b]),
-            "model_rate": float(res.model_rate[b]),
-            "dream_return": None if dream_ret is None else float(dream_ret[b]),
-            "steps": int(res.steps[b]),
-        })
+        rows.append(
+            {
+                "realization": cfg.realization_offset + b,
+                "seed": cfg.seed,
+                "game": game,
+                "interactions": int(sys.interactions[b]),
+                "reward": float(res.reward[b]),
+                "model_xi_error": float(res.model_xi_error[b]),
+                "model_r_error": float(res.model_r_error[b]),
+                "entropy": float(res.entropy[b]),
+                "agent_rate": float(res.agent_rate[b]),
+                "model_rate": float(res.model_rate[b]),
+                "dream_return": None if dream_ret is None else float(dream_ret[b]),
+                "steps": int(res.steps[b]),
+            }
+        )
     return rows
 
 
@@ -173,8 +177,9 @@ def train(cfg: Config, out_dir: Path, progress: bool = True, resume: bool = Fals
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=cfg.games, initial=start, unit="game", desc=run.path.name,
-                   dynamic_ncols=True)
+        bar = tqdm(
+            total=cfg.games, initial=start, unit="game", desc=run.path.name, dynamic_ncols=True
+        )
     recent: deque[float] = deque(maxlen=50)
     stop = {"now": False}
 

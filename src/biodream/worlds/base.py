@@ -82,5 +82,5 @@ class World(ABC):
     def set_state(self, state: bytes) -> None:
         raise NotImplementedError(f"{type(self).__name__} cannot be checkpointed")
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional hook, most worlds need nothing
         """Free the environment."""

@@ -1,0 +1,244 @@
+"""``biodream bench``: where the time of a game goes, measured, never asserted.
+
+Prints, for a world (Pong from RAM by default): the time per realization-game for several
+batch sizes B with and without dreaming and with planning; the split of an awake game into
+emulator, network dynamics, world-model learning and agent learning (each timed alone with
+the real classes); the ratio of the model's learning step to the memory-bandwidth floor of
+the bytes it must touch; and, when the numpy oracle of the tests is at hand, the speed-up
+over it measured in the same run.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .config import resolve
+from .training import build_system, play_game
+
+
+def _clock(fn, repeat: int) -> float:
+    """Best-of-3 mean seconds per call of ``fn`` over ``repeat`` calls."""
+    best = float("inf")
+    for _ in range(3):
+        t = time.perf_counter()
+        for _ in range(repeat):
+            fn()
+        best = min(best, (time.perf_counter() - t) / repeat)
+    return best
+
+
+def memory_bandwidth(mb: int = 256) -> float:
+    """Bytes per second of a large copy (read + write) on this thread."""
+    a = torch.empty(mb * 2**20 // 4, dtype=torch.float32)
+    b = torch.empty_like(a)
+    b.copy_(a)
+    s = _clock(lambda: b.copy_(a), 3)
+    return 2 * a.numel() * 4 / s
+
+
+def time_per_game(
+    world: str, B: int, overrides: list[str], games: int, device: str, dtype: str
+) -> float:
+    """Seconds per realization-game of the full loop (awake + dreams), agent learning on."""
+    cfg = resolve(
+        "authors",
+        ["agent.start_learn=0", *overrides],
+        world=world,
+        realizations=B,
+        games=games + 1,
+        device=device,
+        dtype=dtype,
+    )
+    sys = build_system(cfg)
+    play_game(sys, 0)  # warm-up
+    t = time.perf_counter()
+    for g in range(1, games + 1):
+        play_game(sys, g)
+    _sync(device)
+    return (time.perf_counter() - t) / games / B
+
+
+def _sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+
+
+def split(world: str, B: int, device: str, dtype: str, N: int | None = None) -> dict[str, float]:
+    """Seconds per realization-game of each part of an awake game, timed alone."""
+    sets = ["agent.start_learn=0"] + ([f"agent.N={N}", f"model.N={N}"] if N else [])
+    cfg = resolve("authors", sets, world=world, realizations=B, device=device, dtype=dtype)
+    sys = build_system(cfg)
+    T = cfg.phases.T_startup + cfg.phases.T
+    K = sys.spec.n_actions
+    rng = np.random.default_rng(0)
+
+    def emulator():
+        for w in sys.worlds:
+            w.reset()
+        for _ in range(T):
+            for w in sys.worlds:
+                w.step(int(rng.integers(K)))
+
+    xi = sys.tensor(np.stack([w.reset() for w in sys.worlds]))
+    xi_in = sys.xi_in(xi)
+    u = torch.rand(T, B, dtype=sys.dtype, device=sys.device)
+
+    def dynamics():
+        sys.agent.reset()
+        sys.model.reset()
+        for t in range(T):
+            a, _ = sys.agent.act(xi_in, u[t])
+            sys.model.predict(a, xi_in)
+        _sync(device)
+
+    eps_xi = torch.randn(B, sys.spec.dim, dtype=sys.dtype, device=sys.device) * 1e-3
+    eps_r = torch.zeros(B, dtype=sys.dtype, device=sys.device)
+
+    def model_learning():
+        for _ in range(T):
+            sys.model.learn(eps_xi, eps_r)
+        _sync(device)
+
+    def agent_learning():
+        ev = sys.evidence(cfg.phases.T)
+        pi = sys.agent.pi
+        a = torch.zeros(B, dtype=torch.long, device=sys.device)
+        r = torch.zeros(B, dtype=sys.dtype, device=sys.device)
+        for _ in range(cfg.phases.T):
+            sys.agent_accumulate(ev, a, pi, r)
+        sys.agent.update(*ev.total())
+        _sync(device)
+
+    parts = {
+        "emulator": emulator,
+        "network dynamics": dynamics,
+        "model learning": model_learning,
+        "agent learning": agent_learning,
+    }
+    if device != "cpu":
+        parts.pop("emulator")
+    out = {}
+    for name, fn in parts.items():
+        fn()
+        out[name] = _clock(fn, 1) / B
+    out["_T"] = T
+    out["_N"] = cfg.model.N
+    out["_itemsize"] = torch.empty(0, dtype=sys.dtype).element_size()
+    return out
+
+
+def oracle_time(world: str) -> float | None:
+    """Seconds per realization-game of the numpy float64 oracle (tests/oracle.py)."""
+    path = Path(__file__).resolve().parents[2] / "tests" / "oracle.py"
+    if not path.exists():
+        return None
+    spec = importlib.util.spec_from_file_location("_biodream_oracle", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    import json
+    import tempfile
+
+    from .training import train
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = resolve(
+            "authors",
+            ["agent.start_learn=0", "phases.n_dreams=0"],
+            world=world,
+            realizations=1,
+            games=1,
+            dtype="float64",
+            record=[0],
+        )
+        run = train(cfg, Path(tmp) / "run", progress=False)
+        rec = dict(np.load(run / "records" / "game_0.npz"))
+        cfgd = json.loads((run / "config.json").read_text())
+        replay = getattr(mod, "replay_game", None)
+        if replay is None:
+            return None
+        t = time.perf_counter()
+        replay(cfgd, rec, 0, None, True, True)
+        return time.perf_counter() - t
+
+
+def run_bench(
+    world: str = "pong-ram",
+    batches=(1, 10),
+    games: int = 3,
+    device: str = "cpu",
+    dtype: str = "float32",
+    large=(2000, 4000),
+    oracle: bool = True,
+    threads: int = 1,
+) -> str:
+    """Measure and return the report as text (also printed by the CLI as it goes)."""
+    torch.set_num_threads(threads)
+    lines = [
+        f"biodream bench: world {world}, device {device}, {dtype}, torch "
+        f"{torch.__version__}, {threads} thread(s), {platform.processor() or platform.machine()}"
+    ]
+
+    def say(s=""):
+        print(s, flush=True)
+        lines.append(s)
+
+    say(lines[0])
+    say("")
+    say("time per realization-game (N = 500, T = 100 + 20 start-up, agent learning on):")
+    say(f"{'B':>5} {'awake only':>12} {'1 dream':>12} {'plan n_fut=1':>14}")
+    per = {}
+    for B in batches:
+        row = []
+        for name, sets in (
+            ("awake", ["phases.n_dreams=0"]),
+            ("dream", ["phases.n_dreams=1"]),
+            ("plan", ["phases.n_dreams=0", "phases.n_fut=1"]),
+        ):
+            s = time_per_game(world, B, sets, games, device, dtype)
+            per[(B, name)] = s
+            row.append(s)
+        say(f"{B:>5} {row[0] * 1e3:>10.1f}ms {row[1] * 1e3:>10.1f}ms {row[2] * 1e3:>12.1f}ms")
+    say("")
+    Bmax = max(batches)
+    sp = split(world, Bmax, device, dtype)
+    bw = memory_bandwidth() if device == "cpu" else None
+    say(f"split of one awake game, B = {Bmax}, per realization-game:")
+    for k, v in sp.items():
+        if not k.startswith("_"):
+            say(f"  {k:18s} {v * 1e3:8.2f} ms")
+    nbytes = 8 * sp["_N"] ** 2 * sp["_itemsize"]  # W, grad, m, v: each read and written
+    per_step = sp["model learning"] / sp["_T"]
+    if bw:
+        floor = nbytes / bw
+        say(
+            f"  model learning step: {per_step * 1e6:.0f} µs per realization vs the bandwidth "
+            f"floor {floor * 1e6:.0f} µs ({nbytes / 1e6:.1f} MB at {bw / 1e9:.1f} GB/s): "
+            f"ratio {per_step / floor:.2f}"
+        )
+    if oracle and device == "cpu":
+        t_or = oracle_time(world)
+        if t_or is not None:
+            ours = per[(min(batches), "awake")]
+            say(
+                f"  numpy float64 oracle (tests/oracle.py): {t_or * 1e3:.0f} ms per game; "
+                f"this code B={min(batches)}: {ours * 1e3:.1f} ms -> speed-up {t_or / ours:.1f}x; "
+                f"B={Bmax}: {t_or / per[(Bmax, 'awake')]:.1f}x"
+            )
+    if large:
+        say("")
+        say("large networks (awake game split, B = 1):")
+        for N in large:
+            s = split(world, 1, device, dtype, N=N)
+            tot = sum(v for k, v in s.items() if not k.startswith("_"))
+            say(
+                f"  N = {N}: "
+                + ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in s.items() if not k.startswith("_"))
+                + f"; total {tot:.2f} s"
+            )
+    return "\n".join(lines)

@@ -1,0 +1,354 @@
+"""Learning-curve statistics of saved runs: block averages, final reward, AUC, tests.
+
+Everything here reads ``metrics.csv`` files (one row per (realization, game), see
+``docs/CONTRACTS.md``) and nothing else; pandas is not used.  A *condition directory*
+holds one run (``metrics.csv`` at its top) or a run split over processes by realization
+(``part<k>/metrics.csv``, k = the part's first realization); :func:`load_metrics` merges
+the parts back into one (R, G) table.
+
+The paper's conventions (Fig 2C-E, 3C-D):
+
+- x axis: interactions with the real environment in units of :data:`INTERACTION_UNIT`
+  = 5,000 (50 games of 100 steps);
+- y axis: reward per game averaged over blocks of :data:`BLOCK` = 50 games;
+- final reward: mean over each realization's last :data:`FINAL_GAMES` = 250 games, then
+  mean ± standard error over realizations.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import mannwhitneyu
+
+INTERACTION_UNIT = 5000
+"""Interactions per x-axis unit of the paper's curves."""
+BLOCK = 50
+"""Games per block average."""
+FINAL_GAMES = 250
+"""Last games per realization that make the final reward."""
+
+_PART = re.compile(r"^part(\d+)$")
+
+
+class StatsError(ValueError):
+    """Saved metrics that cannot be read or merged."""
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """The metrics of one condition as arrays over (realization, game).
+
+    Realizations that ran fewer games (an unfinished run) are cut to the games all have.
+    """
+
+    realization: np.ndarray
+    """(R,) realization indices, ascending."""
+    game: np.ndarray
+    """(G,) game indices shared by every realization."""
+    columns: dict[str, np.ndarray] = field(repr=False)
+    """Every numeric column of metrics.csv as (R, G) float arrays (empty cell: NaN)."""
+
+    @property
+    def reward(self) -> np.ndarray:
+        """(R, G) reward per game."""
+        return self.columns["reward"]
+
+    @property
+    def interactions(self) -> np.ndarray:
+        """(R, G) cumulative interactions with the real environment after each game."""
+        return self.columns["interactions"]
+
+    @property
+    def n_realizations(self) -> int:
+        return len(self.realization)
+
+    @property
+    def n_games(self) -> int:
+        return len(self.game)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def run_parts(run_dir: Path) -> list[Path]:
+    """The directories that hold the pieces of one condition: itself and/or ``part<k>/``."""
+    run_dir = Path(run_dir)
+    parts = []
+    if (run_dir / "config.json").exists() or (run_dir / "metrics.csv").exists():
+        parts.append(run_dir)
+    subs = [p for p in run_dir.glob("part*") if p.is_dir() and _PART.match(p.name)]
+    parts += sorted(subs, key=lambda p: int(_PART.match(p.name).group(1)))  # type: ignore[union-attr]
+    return parts
+
+
+def _float(text: str | None) -> float:
+    if text is None or text.strip() == "":
+        return math.nan
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def load_metrics(run_dir: Path) -> RunMetrics:
+    """Read and merge the ``metrics.csv`` of a condition directory (parts included)."""
+    run_dir = Path(run_dir)
+    files = [p / "metrics.csv" for p in run_parts(run_dir) if (p / "metrics.csv").exists()]
+    if not files:
+        raise StatsError(f"{run_dir}: no metrics.csv (nor part*/metrics.csv) found")
+    rows: dict[tuple[int, int], dict[str, float]] = {}
+    names: list[str] = []
+    for path in files:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            missing = {"realization", "game", "interactions", "reward"} - set(
+                reader.fieldnames or []
+            )
+            if missing:
+                raise StatsError(f"{path}: missing columns {', '.join(sorted(missing))}")
+            for name in reader.fieldnames or []:
+                if name not in names:
+                    names.append(name)
+            for row in reader:
+                key = (int(row["realization"]), int(row["game"]))
+                if key in rows:
+                    raise StatsError(
+                        f"{path}: realization {key[0]} game {key[1]} appears twice "
+                        "(two parts overlap?)"
+                    )
+                rows[key] = {k: _float(v) for k, v in row.items() if k is not None}
+    reals = sorted({r for r, _ in rows})
+    games_of = {r: {g for rr, g in rows if rr == r} for r in reals}
+    common = sorted(set.intersection(*games_of.values()))
+    if not common:
+        raise StatsError(f"{run_dir}: the realizations share no game")
+    columns = {
+        name: np.array([[rows[(r, g)].get(name, math.nan) for g in common] for r in reals])
+        for name in names
+        if name not in ("realization", "game")
+    }
+    return RunMetrics(np.array(reals), np.array(common), columns)
+
+
+# --------------------------------------------------------------------------- measures
+
+
+def block_curve(m: RunMetrics, block: int = BLOCK) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Block averages of the reward.
+
+    Returns ``(x, y, x_r)``: x (nb,) mean over realizations of the interactions at the end
+    of each block, in units of :data:`INTERACTION_UNIT`; y (R, nb) mean reward of each
+    block; x_r (R, nb) each realization's own interactions at the block end (raw count).
+    A last, incomplete block averages the games it has.
+    """
+    starts = range(0, m.n_games, block)
+    y = np.stack([m.reward[:, s : s + block].mean(axis=1) for s in starts], axis=1)
+    ends = [min(s + block, m.n_games) - 1 for s in starts]
+    x_r = m.interactions[:, ends]
+    return x_r.mean(axis=0) / INTERACTION_UNIT, y, x_r
+
+
+def final_reward(m: RunMetrics, last: int = FINAL_GAMES) -> np.ndarray:
+    """(R,) mean reward of each realization's last ``last`` games (all, if fewer)."""
+    return m.reward[:, -last:].mean(axis=1)
+
+
+def auc(m: RunMetrics, block: int = BLOCK) -> np.ndarray:
+    """(R,) area under each realization's learning curve: the mean of its block rewards."""
+    return block_curve(m, block)[1].mean(axis=1)
+
+
+def first_crossing(x: np.ndarray, y: np.ndarray, threshold: float) -> float:
+    """The first ``x[i]`` with ``y[i] >= threshold`` (NaN: never reached)."""
+    hit = np.flatnonzero(np.asarray(y) >= threshold)
+    return float(x[hit[0]]) if hit.size else math.nan
+
+
+def interactions_to_threshold(
+    m: RunMetrics, threshold: float = 0.0, block: int = BLOCK
+) -> np.ndarray:
+    """(R,) interactions each realization needed until a block mean first reached
+    ``threshold`` (NaN: never)."""
+    _, y, x_r = block_curve(m, block)
+    return np.array([first_crossing(x_r[r], y[r], threshold) for r in range(len(y))])
+
+
+def mean_sem(values: np.ndarray) -> tuple[float, float]:
+    """Mean and standard error of the mean over realizations (sem NaN for one value)."""
+    v = np.asarray(values, float)
+    v = v[~np.isnan(v)]
+    if v.size == 0:
+        return math.nan, math.nan
+    sem = float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else math.nan
+    return float(v.mean()), sem
+
+
+def mann_whitney(a: np.ndarray, b: np.ndarray) -> float:
+    """Two-sided Mann-Whitney U p-value between two samples (NaN if one is empty)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.size == 0 or b.size == 0:
+        return math.nan
+    return float(mannwhitneyu(a, b, alternative="two-sided").pvalue)
+
+
+# --------------------------------------------------------------------------- tables
+
+
+@dataclass(frozen=True)
+class ConditionStats:
+    """The summary numbers of one condition."""
+
+    condition: str
+    realizations: int
+    games: int
+    final_mean: float
+    final_sem: float
+    auc_mean: float
+    auc_sem: float
+    threshold: float
+    crossing_mean_curve: float
+    """Interactions at which the realization-mean block curve first reaches the threshold."""
+    crossing_median: float
+    """Median over realizations of their own crossing (never reached counts as +inf)."""
+    reached: int
+    """Realizations that reached the threshold."""
+    auc_values: np.ndarray = field(repr=False)
+    """(R,) per-realization AUC, the sample of the Mann-Whitney tests."""
+
+
+@dataclass(frozen=True)
+class StatsTable:
+    rows: list[ConditionStats]
+    p_auc: dict[tuple[str, str], float]
+    """Two-sided Mann-Whitney p-value on per-realization AUC for each pair of conditions."""
+
+
+def condition_stats(
+    label: str, m: RunMetrics, threshold: float = 0.0, block: int = BLOCK
+) -> ConditionStats:
+    x, y, _ = block_curve(m, block)
+    a = auc(m, block)
+    cross = interactions_to_threshold(m, threshold, block)
+    med = float(np.median(np.where(np.isnan(cross), np.inf, cross)))
+    return ConditionStats(
+        condition=label,
+        realizations=m.n_realizations,
+        games=m.n_games,
+        final_mean=mean_sem(final_reward(m))[0],
+        final_sem=mean_sem(final_reward(m))[1],
+        auc_mean=mean_sem(a)[0],
+        auc_sem=mean_sem(a)[1],
+        threshold=threshold,
+        crossing_mean_curve=first_crossing(x * INTERACTION_UNIT, y.mean(axis=0), threshold),
+        crossing_median=med if math.isfinite(med) else math.nan,
+        reached=int((~np.isnan(cross)).sum()),
+        auc_values=a,
+    )
+
+
+def summarize(
+    runs: dict[str, Path | RunMetrics], threshold: float = 0.0, block: int = BLOCK
+) -> StatsTable:
+    """Statistics of each condition (label → condition directory or loaded metrics)."""
+    rows = [
+        condition_stats(
+            label, run if isinstance(run, RunMetrics) else load_metrics(run), threshold, block
+        )
+        for label, run in runs.items()
+    ]
+    p = {
+        (a.condition, b.condition): mann_whitney(a.auc_values, b.auc_values)
+        for i, a in enumerate(rows)
+        for b in rows[i + 1 :]
+    }
+    return StatsTable(rows, p)
+
+
+_COLUMNS = (
+    "condition",
+    "realizations",
+    "games",
+    "final_mean",
+    "final_sem",
+    "auc_mean",
+    "auc_sem",
+    "threshold",
+    "crossing_mean_curve",
+    "crossing_median",
+    "reached",
+)
+
+
+def _p(table: StatsTable, a: str, b: str) -> float:
+    if a == b:
+        return math.nan
+    return table.p_auc.get((a, b), table.p_auc.get((b, a), math.nan))
+
+
+def write_stats(table: StatsTable, path: Path) -> Path:
+    """``stats.csv``: one row per condition; ``p_auc_vs:<other>`` columns hold the
+    Mann-Whitney p-values; empty cells are NaN (e.g. a threshold never reached)."""
+    labels = [r.condition for r in table.rows]
+    path = Path(path)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([*_COLUMNS, *(f"p_auc_vs:{b}" for b in labels)])
+        for r in table.rows:
+            cells = [getattr(r, c) for c in _COLUMNS] + [_p(table, r.condition, b) for b in labels]
+            w.writerow(["" if isinstance(c, float) and math.isnan(c) else c for c in cells])
+    return path
+
+
+def _fmt(v: float, spec: str = ".3f") -> str:
+    return "-" if math.isnan(v) else format(v, spec)
+
+
+def _fmt_int(v: float) -> str:
+    return "never" if math.isnan(v) else f"{v:,.0f}"
+
+
+def format_table(table: StatsTable) -> str:
+    """An aligned text table of :func:`summarize`'s result, p-values below."""
+    head = [
+        "condition",
+        "R",
+        "games",
+        "final reward",
+        "AUC",
+        "to threshold (mean curve)",
+        "to threshold (median)",
+        "reached",
+    ]
+    body = [
+        [
+            r.condition,
+            str(r.realizations),
+            str(r.games),
+            f"{_fmt(r.final_mean)} ± {_fmt(r.final_sem)}",
+            f"{_fmt(r.auc_mean)} ± {_fmt(r.auc_sem)}",
+            _fmt_int(r.crossing_mean_curve),
+            _fmt_int(r.crossing_median),
+            f"{r.reached}/{r.realizations}",
+        ]
+        for r in table.rows
+    ]
+    widths = [max(len(row[i]) for row in [head, *body]) for i in range(len(head))]
+    lines = [
+        "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip()
+        for row in [head, *body]
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    if table.rows:
+        lines.append(
+            f"(threshold: block mean reward >= {table.rows[0].threshold:g}; "
+            f"final: last {FINAL_GAMES} games; AUC: mean of {BLOCK}-game blocks)"
+        )
+    for (a, b), p in table.p_auc.items():
+        lines.append(f"Mann-Whitney U on AUC, {a} vs {b}: p = {_fmt(p, '.3g')}")
+    return "\n".join(lines)

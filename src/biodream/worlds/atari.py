@@ -1,0 +1,422 @@
+"""Atari worlds (SPEC §7) on ``ale_py.AtariEnv`` directly (no gym wrappers: faster).
+
+All share :class:`AtariWorld`: one ALE emulator with frameskip 4, sticky actions 0.25
+(old gym ``*Deterministic-v0`` semantics: the ALE repeats the previous action with that
+probability each frame), difficulty 0, the game's minimal action set, seeded once at
+construction (``reset(seed=...)`` reloads the ROM, ~90 ms; a plain reset is ~3 ms). A world
+only says which actions it offers, how ξ is read off the emulator and how ξ is drawn.
+
+- ``pong-ram``: ξ = RAM bytes [49, 50, 51, 54] (ball x, opponent y, player y, ball y).
+- ``pong-pixels``: ξ = F x, x the 33,600 black/white pixels, F Gaussian (mean 0, var 0.1).
+- ``boxing-pixels``: ξ = autoencoder code (D = 36) of the gray frame / 255.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+from abc import abstractmethod
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+from biodream.worlds.base import World, WorldError, WorldSpec
+from biodream.worlds.encoders import (
+    AutoencoderEncoder,
+    Encoder,
+    IdentityEncoder,
+    RandomProjection,
+    encoder_train_main,
+    load_encoder,
+)
+
+FRAMESKIP = 4
+STICKY = 0.25
+HEIGHT, WIDTH = 210, 160
+N_PIXELS = HEIGHT * WIDTH
+CALIBRATION_SEED = 12345
+"""Env seed of the random-policy rollouts that fix a world's ξ scaling (same for all runs)."""
+
+_GAMES = {"pong": "pong", "boxing": "boxing"}
+_STATE_MAGIC = b"BDALE1"
+
+
+def game_of(name: str) -> str:
+    """The ALE game of a world or game name: ``pong-ram`` → ``pong``, ``boxing`` → ``boxing``."""
+    game = name.split("-")[0]
+    if game not in _GAMES:
+        raise WorldError(f"no Atari game for {name!r} (valid: {', '.join(_GAMES)})")
+    return _GAMES[game]
+
+
+def make_ale(game: str, seed: int, sticky: float = STICKY):
+    """An ``ale_py.AtariEnv`` (RAM observations, frameskip handled by us), seeded once."""
+    from ale_py import AtariEnv
+
+    env = AtariEnv(
+        game=game,
+        obs_type="ram",
+        frameskip=FRAMESKIP,
+        repeat_action_probability=sticky,
+        difficulty=0,
+        full_action_space=False,
+    )
+    env.reset(seed=int(seed))
+    return env
+
+
+class AtariWorld(World):
+    """One ALE emulator; subclasses set the actions, read ξ (``_observe``) and ``draw``."""
+
+    game: ClassVar[str]
+    actions: ClassVar[tuple[tuple[str, int], ...]]
+    """The agent's actions: (name, index into the game's ALE minimal action set)."""
+    reset_noops: ClassVar[int] = 0
+    """NOOP steps taken inside ``reset()`` before ξ_0 is read."""
+
+    def __init__(
+        self, seed: int, spec: WorldSpec, sticky: float = STICKY, frameskip: int = FRAMESKIP
+    ):
+        self.spec = spec
+        self._env = make_ale(self.game, seed, sticky)
+        self._ale = self._env.ale
+        minimal = self._ale.getMinimalActionSet()
+        meanings = self._env.get_action_meanings()
+        for name, i in self.actions:
+            # our UP/DOWN names are measured, ALE's RIGHT/LEFT are the joystick's
+            if name in meanings and meanings[i] != name:
+                raise AssertionError(f"{self.game}: action {i} is {meanings[i]}, not {name}")
+        self._ale_actions = [minimal[i] for _, i in self.actions]
+        self._frameskip = int(frameskip)
+        self._done = False
+        self._xi = self._after_reset()
+
+    @abstractmethod
+    def _observe(self) -> np.ndarray:
+        """ξ (D,) float64 read off the emulator's current RAM / screen."""
+
+    def _act(self, ale_action) -> float:
+        reward = 0.0
+        for _ in range(self._frameskip):
+            reward += self._ale.act(ale_action)
+        return reward
+
+    def _after_reset(self) -> np.ndarray:
+        for _ in range(self.reset_noops):
+            self._act(self._ale_actions[0])
+        self._done = False
+        return self._observe()
+
+    def reset(self) -> np.ndarray:
+        self._ale.reset_game()
+        self._xi = self._after_reset()
+        return self._xi.copy()
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool]:
+        if not 0 <= action < len(self._ale_actions):
+            raise ValueError(f"action {action} outside 0..{len(self._ale_actions) - 1}")
+        if self._done:
+            return self._xi.copy(), 0.0, True
+        reward = self._act(self._ale_actions[action])
+        self._done = bool(self._ale.game_over())
+        self._xi = self._observe()
+        return self._xi.copy(), reward, self._done
+
+    def frame(self) -> np.ndarray:
+        """The real screen, RGB (210, 160, 3) uint8."""
+        return self._ale.getScreenRGB()
+
+    def gray(self) -> np.ndarray:
+        """The real screen in the ALE's grayscale palette, (210, 160) uint8."""
+        return self._ale.getScreenGrayscale()
+
+    def get_state(self) -> bytes:
+        """ALE state with its random stream (sticky actions), plus our episode flags."""
+        head = json.dumps({"done": self._done, "xi": self._xi.tolist()}).encode()
+        ale = self._ale.cloneState(include_rng=True).serialize()
+        return _STATE_MAGIC + len(head).to_bytes(4, "little") + head + ale
+
+    def set_state(self, state: bytes) -> None:
+        from ale_py import ALEState
+
+        if not state.startswith(_STATE_MAGIC):
+            raise ValueError("not an Atari world state")
+        k = len(_STATE_MAGIC)
+        n = int.from_bytes(state[k : k + 4], "little")
+        head = json.loads(state[k + 4 : k + 4 + n])
+        self._ale.restoreState(ALEState(state[k + 4 + n :]))
+        self._done = bool(head["done"])
+        self._xi = np.asarray(head["xi"], dtype=np.float64)
+
+    def close(self) -> None:
+        self._env.close()
+
+
+# --------------------------------------------------------------------------- Pong
+
+PONG_ACTIONS = (("NOOP", 0), ("UP", 2), ("DOWN", 3))
+"""Minimal set of Pong: NOOP FIRE RIGHT LEFT RIGHTFIRE LEFTFIRE. Measured: ALE 'RIGHT' (2)
+moves our (right, green) paddle up the screen (RAM 51 falls 109 → 39 in 5 steps), 'LEFT'
+(3) moves it down (109 → 199)."""
+
+PONG_RAM = (49, 50, 51, 54)
+
+# Pong RAM → screen calibration. Measured on 3,000 frames of a random policy (seed 0, no
+# sticky actions) by locating each object's pixels by colour in the RGB screen and
+# comparing with the RAM byte on the same step; only unclipped objects (paddle fully
+# 16 rows tall, ball 4 rows) were used:
+#   ball:     left column = RAM49 - 49 exactly (2,002 frames); top row = RAM54 - 14
+#             (1,848 frames, the others -15); hidden when RAM54 == 0.
+#   opponent: top row = RAM50 - 15 (all 2,237 frames); columns 16..19.
+#   player:   top row = RAM51 - 13 or - 14 (half and half); columns 140..143.
+# Paddles are 16 rows × 4 columns, the ball 4 × 2; the field is rows 34..193, white walls
+# rows 24..33 and 194..209.
+PONG_BALL_DX, PONG_BALL_DY = -49, -14
+PONG_OPPONENT_DY, PONG_PLAYER_DY = -15, -13
+PONG_PLAYER_COLS, PONG_OPPONENT_COLS = (140, 144), (16, 20)
+PONG_PADDLE_H, PONG_BALL_H, PONG_BALL_W = 16, 4, 2
+PONG_FIELD = (34, 194)
+PONG_WALLS = ((24, 34), (194, 210))
+PONG_COLORS = {
+    "background": (144, 72, 17),
+    "wall": (236, 236, 236),
+    "ball": (236, 236, 236),
+    "player": (92, 186, 92),
+    "opponent": (213, 130, 74),
+}
+
+
+def draw_pong(ball_x: float, opponent_y: float, player_y: float, ball_y: float) -> np.ndarray:
+    """A Pong-like RGB (210, 160, 3) frame with the objects where these RAM values put them."""
+    img = np.empty((HEIGHT, WIDTH, 3), np.uint8)
+    img[:] = PONG_COLORS["background"]
+    for r0, r1 in PONG_WALLS:
+        img[r0:r1] = PONG_COLORS["wall"]
+    lo, hi = PONG_FIELD
+
+    def box(top: float, left: int, h: int, w: int, color: tuple[int, int, int]) -> None:
+        t = int(round(top))
+        r0, r1 = max(t, lo), min(t + h, hi)
+        if r0 < r1:
+            img[r0:r1, max(left, 0) : max(left + w, 0)] = color
+
+    c0, c1 = PONG_OPPONENT_COLS
+    box(opponent_y + PONG_OPPONENT_DY, c0, PONG_PADDLE_H, c1 - c0, PONG_COLORS["opponent"])
+    c0, c1 = PONG_PLAYER_COLS
+    box(player_y + PONG_PLAYER_DY, c0, PONG_PADDLE_H, c1 - c0, PONG_COLORS["player"])
+    if ball_y >= 1:
+        left = int(round(ball_x + PONG_BALL_DX))
+        if 0 <= left <= WIDTH - PONG_BALL_W:
+            box(ball_y + PONG_BALL_DY, left, PONG_BALL_H, PONG_BALL_W, PONG_COLORS["ball"])
+    return img
+
+
+class PongRam(AtariWorld):
+    """Pong from RAM (Fig 2, 3): ξ = the four position bytes, in RAM units 0..255."""
+
+    game = "pong"
+    actions = PONG_ACTIONS
+
+    def __init__(self, seed: int, sticky: float = STICKY, frameskip: int = FRAMESKIP):
+        self._encoder = IdentityEncoder(len(PONG_RAM))
+        D = len(PONG_RAM)
+        spec = WorldSpec(
+            name="pong-ram",
+            action_names=tuple(n for n, _ in self.actions),
+            xi_names=("ball_x", "opponent_y", "player_y", "ball_y"),
+            xi_offset=np.zeros(D),
+            xi_scale=np.full(D, 255.0),
+            xi_low=np.zeros(D),
+            xi_high=np.full(D, 255.0),
+            delta_clip=30.0,
+        )
+        super().__init__(seed, spec, sticky, frameskip)
+
+    def _observe(self) -> np.ndarray:
+        return self._encoder.encode(self._ale.getRAM()[list(PONG_RAM)])
+
+    def draw(self, xi: np.ndarray) -> np.ndarray:
+        return draw_pong(*np.asarray(xi, dtype=np.float64)[:4])
+
+
+PONG_THRESHOLD = 110
+"""Gray level above which a Pong pixel is white. In-game the ALE gray palette has the
+background at 87, both paddles at 147/148, ball, walls and score at 236 (HMOVE bars 0); the
+first frame after a reset uses another palette (background 107, paddles 121/179, walls 74).
+110 puts paddles and ball white and the background black in both; ``reset()`` takes one
+NOOP step (the serve has not started yet) so ξ_0 is also read in the game palette."""
+
+
+@functools.lru_cache(maxsize=8)
+def _pong_pixel_calibration(dim: int, projection_seed: int, n_steps: int = 400, bank: int = 200):
+    """(projection, offset, scale, bank bits, bank ξ) for pong-pixels, shared by realizations.
+
+    ξ scaling: from ``n_steps`` steps of a uniformly random policy (env seed
+    ``CALIBRATION_SEED``, fixed): offset = min, scale = max - min of each ξ_k, so ξ_in is in
+    [0, 1] over that rollout. The draw bank is an evenly spaced subset of its frames.
+    """
+    proj = RandomProjection(N_PIXELS, dim, projection_seed)
+    env = make_ale("pong", CALIBRATION_SEED)
+    ale, minimal = env.ale, env.ale.getMinimalActionSet()
+    rng = np.random.default_rng(CALIBRATION_SEED)
+    gray = np.empty((HEIGHT, WIDTH), np.uint8)
+    bits = np.empty((n_steps, N_PIXELS), bool)
+    for _ in range(FRAMESKIP):  # PongPixels.reset_noops
+        ale.act(minimal[0])
+    for t in range(n_steps):
+        a = minimal[PONG_ACTIONS[rng.integers(len(PONG_ACTIONS))][1]]
+        for _ in range(FRAMESKIP):
+            ale.act(a)
+        ale.getScreenGrayscale(gray)
+        bits[t] = gray.ravel() > PONG_THRESHOLD
+    env.close()
+    xi = proj.encode(bits)
+    offset = xi.min(0)
+    scale = np.where(xi.max(0) - offset > 0, xi.max(0) - offset, 1.0)
+    pick = np.linspace(0, n_steps - 1, bank).round().astype(int)
+    return proj, offset, scale, np.packbits(bits[pick], axis=1), (xi[pick] - offset) / scale
+
+
+class PongPixels(AtariWorld):
+    """Pong from pixels: black/white frame x ∈ {0,1}^33600, ξ = F x (D = ``dim``).
+
+    F is drawn from ``projection_seed`` (not the env seed: all realizations share F).
+    ``xi_low``/``xi_high`` are None (dreams use the range observed awake) and
+    ``delta_clip`` is None: in pixel space a ball teleport moves ξ about as much as a fast
+    paddle, so no threshold separates them.
+    """
+
+    game = "pong"
+    actions = PONG_ACTIONS
+    reset_noops = 1
+
+    def __init__(
+        self,
+        seed: int,
+        dim: int = 4,
+        projection_seed: int = 0,
+        sticky: float = STICKY,
+        frameskip: int = FRAMESKIP,
+    ):
+        proj, offset, scale, self._bank_bits, self._bank_xi = _pong_pixel_calibration(
+            int(dim), int(projection_seed)
+        )
+        self._encoder: Encoder = proj
+        spec = WorldSpec(
+            name="pong-pixels",
+            action_names=tuple(n for n, _ in self.actions),
+            xi_names=tuple(f"proj{k}" for k in range(dim)),
+            xi_offset=offset.copy(),
+            xi_scale=scale.copy(),
+            xi_low=None,
+            xi_high=None,
+            delta_clip=None,
+        )
+        self._gray = np.empty((HEIGHT, WIDTH), np.uint8)
+        super().__init__(seed, spec, sticky, frameskip)
+
+    def pixels(self) -> np.ndarray:
+        """The current black/white frame as a (33600,) bool vector."""
+        self._ale.getScreenGrayscale(self._gray)
+        return self._gray.ravel() > PONG_THRESHOLD
+
+    def _observe(self) -> np.ndarray:
+        return self._encoder.encode(self.pixels())
+
+    def draw(self, xi: np.ndarray) -> np.ndarray:
+        """The bank frame (collected at calibration) whose ξ_in is nearest: (210, 160) 0/255."""
+        xi_in = (np.asarray(xi, dtype=np.float64) - self.spec.xi_offset) / self.spec.xi_scale
+        k = int(np.argmin(((self._bank_xi - xi_in) ** 2).sum(1)))
+        bits = np.unpackbits(self._bank_bits[k], count=N_PIXELS).astype(bool)
+        return np.where(bits, 255, 0).astype(np.uint8).reshape(HEIGHT, WIDTH)
+
+
+# --------------------------------------------------------------------------- Boxing
+
+BOXING_ACTIONS = tuple(
+    (name, i)
+    for i, name in enumerate(
+        "NOOP FIRE UP RIGHT LEFT DOWN UPRIGHT UPLEFT DOWNRIGHT DOWNLEFT UPFIRE RIGHTFIRE "
+        "LEFTFIRE DOWNFIRE UPRIGHTFIRE UPLEFTFIRE DOWNRIGHTFIRE DOWNLEFTFIRE".split()
+    )
+)
+
+
+def default_encoder_dir(frames: int, epochs: int, seed: int) -> Path:
+    """Where an automatically trained Boxing encoder is cached: ``$BIODREAM_CACHE`` (default
+    ``~/.cache/biodream``) ``/encoders/boxing-f<frames>-e<epochs>-s<seed>``."""
+    root = Path(os.environ.get("BIODREAM_CACHE", "~/.cache/biodream")).expanduser()
+    return root / "encoders" / f"boxing-f{frames}-e{epochs}-s{seed}"
+
+
+@functools.lru_cache(maxsize=4)
+def _load_cached(path: str, mtime: float):
+    return load_encoder(path)
+
+
+def _boxing_encoder(encoder: str | None, frames: int, epochs: int, seed: int):
+    if encoder is None:
+        d = default_encoder_dir(frames, epochs, seed)
+        if not (d / "encoder.json").is_file():
+            encoder_train_main("boxing", d, frames, epochs, seed)
+        encoder = str(d)
+    p = Path(encoder).expanduser()
+    if not p.exists():
+        raise WorldError(f"encoder {encoder}: no such file or directory")
+    cfg = (p if p.is_dir() else p.parent) / "encoder.json"
+    return _load_cached(str(p.resolve()), cfg.stat().st_mtime if cfg.exists() else 0.0)
+
+
+class BoxingPixels(AtariWorld):
+    """Boxing from pixels (Fig 4): ξ = autoencoder code of the gray frame / 255.
+
+    ``encoder``: a directory saved by :func:`~biodream.worlds.encoders.save_encoder`; when
+    None one is trained first (``encoder_frames`` random-policy frames, ``encoder_epochs``)
+    and cached (:func:`default_encoder_dir`). ξ scaling from the code statistics stored with
+    the encoder: offset = min, scale = max - min over its training frames (1 for dead units).
+    ``xi_low``/``xi_high`` None (the range observed awake), ``delta_clip`` None.
+    """
+
+    game = "boxing"
+    actions = BOXING_ACTIONS
+
+    def __init__(
+        self,
+        seed: int,
+        encoder: str | None = None,
+        encoder_frames: int = 10_000,
+        encoder_epochs: int = 5,
+        encoder_seed: int = 0,
+        sticky: float = STICKY,
+        frameskip: int = FRAMESKIP,
+    ):
+        model, meta = _boxing_encoder(encoder, encoder_frames, encoder_epochs, encoder_seed)
+        if model.n_in != N_PIXELS:
+            raise WorldError(f"encoder {encoder}: input size {model.n_in}, Boxing needs {N_PIXELS}")
+        if "code_min" not in meta or len(meta["code_min"]) != model.code:
+            raise WorldError(f"encoder {encoder}: no code statistics in encoder.json")
+        self._encoder = AutoencoderEncoder(model)
+        lo, hi = np.asarray(meta["code_min"], float), np.asarray(meta["code_max"], float)
+        spec = WorldSpec(
+            name="boxing-pixels",
+            action_names=tuple(n for n, _ in self.actions),
+            xi_names=tuple(f"code{k}" for k in range(model.code)),
+            xi_offset=lo,
+            xi_scale=np.where(hi - lo > 1e-6, hi - lo, 1.0),
+            xi_low=None,
+            xi_high=None,
+            delta_clip=None,
+        )
+        self._gray = np.empty((HEIGHT, WIDTH), np.uint8)
+        super().__init__(seed, spec, sticky, frameskip)
+
+    def _observe(self) -> np.ndarray:
+        self._ale.getScreenGrayscale(self._gray)
+        return self._encoder.encode(self._gray.ravel() / 255.0)
+
+    def draw(self, xi: np.ndarray) -> np.ndarray:
+        """decoder(ξ) as a gray (210, 160) uint8 frame."""
+        x = self._encoder.decode(np.asarray(xi, dtype=np.float64))
+        return (np.clip(x, 0, 1) * 255).round().astype(np.uint8).reshape(HEIGHT, WIDTH)

@@ -1,0 +1,183 @@
+"""``gym:<EnvId>``: any Gymnasium env with a Discrete action space and a Box observation.
+
+The flattened observation x goes through one of the shared encoders (identity, a random
+projection, or a saved autoencoder) to give ξ. The agent's actions are the env's Discrete
+actions in order; **action 0 is treated as the NOOP** (the start-up frames and dream
+warm-ups apply it), whatever it means in the env (CartPole: push left).
+"""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+
+from biodream.worlds.base import World, WorldError, WorldSpec
+from biodream.worlds.encoders import (
+    AutoencoderEncoder,
+    Encoder,
+    IdentityEncoder,
+    RandomProjection,
+    load_encoder,
+)
+
+CALIBRATION_SEED = 12345
+CALIBRATION_STEPS = 1000
+FINITE = 1e6
+"""Box bounds with |bound| at or above this count as infinite (many envs put float32 max)."""
+
+
+def _make_env(env_id: str):
+    import gymnasium as gym
+
+    try:
+        return gym.make(env_id, render_mode="rgb_array")
+    except gym.error.Error as err:
+        raise WorldError(f"gym:{env_id}: cannot make this Gymnasium env ({err})") from None
+
+
+def _make_encoder(env_id: str, encoder: str, n_in: int, dim: int, seed: int) -> Encoder:
+    if encoder == "identity":
+        return IdentityEncoder(n_in)
+    if encoder == "projection":
+        return RandomProjection(n_in, dim, seed)
+    model, _ = load_encoder(encoder)
+    if model.n_in != n_in:
+        raise WorldError(f"encoder {encoder}: input size {model.n_in}, gym:{env_id} has {n_in}")
+    return AutoencoderEncoder(model)
+
+
+class GymWorld(World):
+    """A Gymnasium env seeded once (``reset(seed=seed)`` at construction).
+
+    ξ scaling, per component: identity encoder and finite Box bounds → offset = low,
+    scale = high - low; otherwise min and max over ``CALIBRATION_STEPS`` steps of a
+    uniformly random policy in a separate env seeded ``CALIBRATION_SEED`` (same for every
+    realization). ``xi_low``/``xi_high`` are the Box bounds when all are finite and the
+    encoder is the identity, else None. ``delta_clip`` None. An episode ends on termination
+    or truncation; steps after the end return the last ξ, reward 0, done True.
+    """
+
+    def __init__(
+        self,
+        env_id: str,
+        seed: int,
+        encoder: str = "identity",
+        dim: int = 4,
+        projection_seed: int = 0,
+    ):
+        import gymnasium as gym
+
+        env = _make_env(env_id)
+        if not isinstance(env.action_space, gym.spaces.Discrete):
+            env.close()
+            raise WorldError(f"gym:{env_id}: action space {env.action_space} is not Discrete")
+        if not isinstance(env.observation_space, gym.spaces.Box):
+            env.close()
+            raise WorldError(
+                f"gym:{env_id}: observation space {env.observation_space} is not a Box"
+            )
+        self._env = env
+        self._n = int(env.action_space.n)
+        self._start = int(env.action_space.start)
+        n_in = int(np.prod(env.observation_space.shape))
+        self._encoder = _make_encoder(env_id, encoder, n_in, dim, projection_seed)
+        offset, scale, low, high = self._scaling(env_id, encoder == "identity")
+        try:
+            names = tuple(env.unwrapped.get_action_meanings())
+        except AttributeError:
+            names = tuple(f"action{k}" for k in range(self._n))
+        D = self._encoder.dim
+        self.spec = WorldSpec(
+            name=f"gym:{env_id}",
+            action_names=names,
+            xi_names=tuple(f"{'x' if encoder == 'identity' else 'z'}{k}" for k in range(D)),
+            xi_offset=offset,
+            xi_scale=scale,
+            xi_low=low,
+            xi_high=high,
+            delta_clip=None,
+        )
+        obs, _ = env.reset(seed=int(seed))
+        self._xi = self._encode(obs)
+        self._done = False
+        self._fresh = True
+
+    def _encode(self, obs: np.ndarray) -> np.ndarray:
+        return self._encoder.encode(np.asarray(obs, dtype=np.float64).ravel())
+
+    def _scaling(self, env_id: str, identity: bool):
+        box = self._env.observation_space
+        lo, hi = box.low.astype(np.float64).ravel(), box.high.astype(np.float64).ravel()
+        finite = identity & (np.abs(lo) < FINITE) & (np.abs(hi) < FINITE) & (hi > lo)
+        if identity and finite.all():
+            return lo, hi - lo, lo.copy(), hi.copy()
+        env = _make_env(env_id)
+        rng = np.random.default_rng(CALIBRATION_SEED)
+        obs, _ = env.reset(seed=CALIBRATION_SEED)
+        xs = [self._encode(obs)]
+        for _ in range(CALIBRATION_STEPS):
+            obs, _, term, trunc, _ = env.step(self._start + int(rng.integers(self._n)))
+            xs.append(self._encode(obs))
+            if term or trunc:
+                obs, _ = env.reset()
+                xs.append(self._encode(obs))
+        env.close()
+        xs = np.array(xs)
+        rmin, rmax = xs.min(0), xs.max(0)
+        rscale = np.where(rmax - rmin > 0, rmax - rmin, 1.0)
+        offset = np.where(finite, lo, rmin) if identity else rmin
+        scale = np.where(finite, hi - lo, rscale) if identity else rscale
+        return offset, scale, None, None
+
+    def reset(self) -> np.ndarray:
+        if not self._fresh:
+            obs, _ = self._env.reset()
+            self._xi = self._encode(obs)
+        self._fresh = False
+        self._done = False
+        return self._xi.copy()
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool]:
+        if not 0 <= action < self._n:
+            raise ValueError(f"action {action} outside 0..{self._n - 1}")
+        self._fresh = False
+        if self._done:
+            return self._xi.copy(), 0.0, True
+        obs, reward, term, trunc, _ = self._env.step(self._start + int(action))
+        self._xi = self._encode(obs)
+        self._done = bool(term or trunc)
+        return self._xi.copy(), float(reward), self._done
+
+    def frame(self) -> np.ndarray:
+        """The env's rgb_array render; the default ξ bar chart where it cannot render."""
+        try:
+            img = self._env.render()
+        except Exception:  # noqa: BLE001 - missing render dependencies (pygame) and the like
+            img = None
+        if isinstance(img, np.ndarray) and img.dtype == np.uint8 and img.ndim in (2, 3):
+            return img
+        return self.draw(self._xi)
+
+    def draw(self, xi: np.ndarray) -> np.ndarray:
+        lo = self.spec.xi_offset
+        hi = self.spec.xi_offset + self.spec.xi_scale
+        D = len(xi)
+        img = np.zeros((64, 8 * D), np.uint8)
+        frac = np.clip((np.asarray(xi) - lo) / (hi - lo), 0, 1)
+        for k in range(D):
+            img[64 - int(frac[k] * 63) - 1 :, 8 * k + 1 : 8 * k + 7] = 255
+        return img
+
+    def get_state(self) -> bytes:
+        """The whole env pickled (random streams included): load only trusted checkpoints."""
+        try:
+            return pickle.dumps((self._env, self._xi, self._done, self._fresh))
+        except Exception as err:  # noqa: BLE001
+            raise NotImplementedError(f"{self.spec.name} cannot be checkpointed ({err})") from None
+
+    def set_state(self, state: bytes) -> None:
+        self._env, self._xi, self._done, self._fresh = pickle.loads(state)  # noqa: S301
+
+    def close(self) -> None:
+        self._env.close()

@@ -1,0 +1,402 @@
+"""Panels as data, the run directories of run_panel, and the statistics of learning curves."""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from biodream import experiments, stats
+from biodream.config import known_keys, resolve
+from biodream.experiments import (
+    PANELS,
+    ExperimentError,
+    Panel,
+    condition_config,
+    condition_dirs,
+    condition_tasks,
+    run_panel,
+)
+
+COLUMNS = (
+    "realization seed game interactions reward model_xi_error model_r_error entropy "
+    "agent_rate model_rate dream_return"
+).split()
+
+
+def write_metrics(path: Path, rewards: np.ndarray, offset: int = 0, steps: int = 100) -> None:
+    """metrics.csv for rewards (R, G); every game has ``steps`` interactions."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(COLUMNS)
+        for r, row in enumerate(rewards):
+            for g, rew in enumerate(row):
+                w.writerow([offset + r, 0, g, (g + 1) * steps, rew, 1.0, 0.1, 1.0, 0.02, 0.03, ""])
+
+
+def write_done(run_dir: Path, cfg, rewards: np.ndarray) -> None:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(cfg.to_json())
+    write_metrics(run_dir / "metrics.csv", rewards, cfg.realization_offset)
+    (run_dir / "DONE").write_text("")
+
+
+# --------------------------------------------------------------------------- panels
+
+EXPECTED = {
+    "fig1c", "fig1d", "fig2a", "fig2b", "fig2c", "fig2d", "fig2e", "fig3b", "fig3c",
+    "fig3d", "pong-pixels", "fig4a", "fig4b",
+}  # fmt: skip
+
+
+def test_every_panel_of_experiments_md_is_declared():
+    assert set(PANELS) == EXPECTED
+    here = Path(__file__).resolve().parents
+    docs = [p / "shared" / "EXPERIMENTS.md" for p in (here[1], here[2])]
+    for doc in [d for d in docs if d.exists()][:1]:
+        # the table's rows name "Fig 2C", "Fig 1D, 2A", "Pong pixels"
+        rows = re.findall(r"^\| (Fig [^|]+?|Pong pixels) +\|", doc.read_text(), re.M)
+        assert len(rows) >= 11
+        for row in rows:
+            names = (
+                ["pong-pixels"]
+                if row == "Pong pixels"
+                else ["fig" + part.strip().lower() for part in row[4:].split(",")]
+            )
+            assert set(names) <= set(PANELS), row
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_panel_declarations_resolve(name):
+    from biodream.figures import PLOTS
+
+    p = PANELS[name]
+    assert p.name == name and p.title and p.reports and p.conditions
+    assert p.plot in PLOTS
+    valid = set(known_keys())
+    for label, overrides in p.conditions.items():
+        for o in overrides:
+            assert o.split("=")[0] in valid, (name, o)
+        for preset in ("authors", "paper", "debug"):
+            cfg = condition_config(p, label, preset=preset)
+            assert cfg.world == p.world and cfg.realizations == p.realizations
+            assert cfg.games == p.games
+        if p.inspection:
+            assert cfg.record == [p.games - 1]  # the last game (and its dream) recorded
+    assert len(set(condition_dirs(p, Path("x")).values())) == len(p.conditions)
+
+
+def _cfgs(name: str):
+    p = PANELS[name]
+    return {label: condition_config(p, label) for label in p.conditions}
+
+
+def test_protocols_match_the_paper():
+    c = _cfgs("fig2c")
+    assert sorted(x.phases.n_dreams for x in c.values()) == [0, 1]
+    (d,) = _cfgs("fig2d").values()
+    assert not d.agent.learn_awake and d.agent.learn_dream and d.phases.n_dreams == 1
+    (e,) = _cfgs("fig2e").values()
+    assert not e.agent.learn_awake and e.phases.n_dreams == 1
+    assert e.model.freeze_after == 40 * 5000
+    assert e.games * e.phases.T >= 1.5 * e.model.freeze_after  # runs well past the freeze
+    c3 = _cfgs("fig3c")
+    assert sorted(x.phases.n_fut for x in c3.values()) == [0, 1]
+    assert all(x.phases.n_dreams == 0 for x in c3.values())
+    d3 = list(_cfgs("fig3d").values())
+    plans = sorted(x.phases.n_fut for x in d3 if x.phases.n_dreams == 0)
+    assert plans == [1, 2, 4, 8]
+    assert [x.phases.n_fut for x in d3 if x.phases.n_dreams == 1] == [0]
+    assert {x.world for x in _cfgs("pong-pixels").values()} == {"pong-pixels"}
+    a4 = list(_cfgs("fig4a").values())
+    assert {x.world for x in a4} == {"boxing-pixels"}
+    assert sorted((x.phases.n_dreams, x.phases.n_fut) for x in a4) == [(0, 0), (0, 1), (1, 0)]
+    (b3,) = _cfgs("fig3b").values()
+    assert b3.phases.n_fut > 0
+    for name in ("fig1d", "fig2a", "fig2b", "fig4b"):
+        (cfg,) = _cfgs(name).values()
+        assert cfg.phases.n_dreams >= 1 and cfg.games > cfg.agent.start_learn
+
+
+def test_overrides_reach_the_config():
+    p = PANELS["fig2b"]
+    cfg = condition_config(
+        p, "dreaming", games=60, preset="debug", extra_overrides=["model.lr_W=0.002"], device="cpu"
+    )
+    assert cfg.record == [59] and cfg.model.lr_W == 0.002 and cfg.agent.N == 32
+
+
+def test_list_panels_names_every_panel():
+    text = experiments.list_panels()
+    for name in PANELS:
+        assert re.search(rf"^{re.escape(name)}\s", text, re.M)
+
+
+def test_unknown_panel_is_a_clear_error():
+    with pytest.raises(ExperimentError, match="fig2c"):
+        experiments.get_panel("fig9z")
+
+
+# --------------------------------------------------------------------------- run directories
+
+
+class CountingTrain:
+    """Stands in for training (skip logic only): records calls, writes a finished run."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, cfg, out_dir, progress):
+        self.calls.append((cfg.realization_offset, cfg.realizations, Path(out_dir)))
+        rng = np.random.default_rng(cfg.realization_offset)
+        write_done(Path(out_dir), cfg, rng.normal(size=(cfg.realizations, cfg.games)))
+        return Path(out_dir)
+
+
+@pytest.fixture
+def counting(monkeypatch):
+    fake = CountingTrain()
+    monkeypatch.setattr(experiments, "_train", fake)
+    return fake
+
+
+TINY = Panel(
+    name="fig2c",  # drawn as fig2c
+    title="t",
+    world="pong-ram",
+    conditions={"no dreaming": ["phases.n_dreams=0"], "dreaming": ["phases.n_dreams=1"]},
+    realizations=3,
+    games=60,
+    plot="curves",
+    reports="-",
+)
+
+
+def test_done_conditions_are_skipped(tmp_path, counting):
+    run_panel(TINY, tmp_path, preset="debug", progress=False)
+    assert len(counting.calls) == 2
+    assert (tmp_path / "fig2c.png").exists() and (tmp_path / "stats.csv").exists()
+    run_panel(TINY, tmp_path, preset="debug", progress=False)
+    assert len(counting.calls) == 2  # both DONE with the same config: nothing trained
+    run_panel(TINY, tmp_path, preset="debug", progress=False, device="cpu", jobs=4)
+    assert len(counting.calls) == 2  # the device and jobs do not change what is computed
+
+
+def test_an_unfinished_condition_is_trained_again(tmp_path, counting):
+    run_panel(TINY, tmp_path, preset="debug", progress=False)
+    (tmp_path / "dreaming" / "DONE").unlink()
+    run_panel(TINY, tmp_path, preset="debug", progress=False)
+    assert [c[2].name for c in counting.calls[2:]] == ["dreaming"]
+
+
+def test_a_different_config_raises_and_touches_nothing(tmp_path, counting):
+    run_panel(TINY, tmp_path, preset="debug", progress=False)
+    before = (tmp_path / "dreaming" / "metrics.csv").read_bytes()
+    with pytest.raises(ExperimentError, match=r"another config.*games: 60 -> 61"):
+        run_panel(TINY, tmp_path, games=61, preset="debug", progress=False)
+    with pytest.raises(ExperimentError, match="agent.N"):
+        run_panel(TINY, tmp_path, preset="authors", progress=False)
+    assert (tmp_path / "dreaming" / "metrics.csv").read_bytes() == before
+    assert len(counting.calls) == 2
+
+
+def test_realizations_split_into_parts(tmp_path):
+    cfg = resolve("debug", realizations=5)
+    tasks = condition_tasks(cfg, tmp_path, n_parts=3)
+    assert [(c.realization_offset, c.realizations, d.name) for c, d in tasks] == [
+        (0, 1, "part0"), (1, 2, "part1"), (3, 2, "part3"),
+    ]  # fmt: skip
+    for c, d in tasks[:2]:
+        write_done(d, c, np.zeros((c.realizations, 4)))
+    # a rerun keeps the saved split whatever n_parts says; finished parts are skipped
+    again = condition_tasks(cfg, tmp_path, n_parts=1)
+    assert [(c.realization_offset, d.name) for c, d in again] == [(3, "part3")]
+    # more realizations: the finished ones are kept (same seed, same numbers), gaps filled
+    more = condition_tasks(resolve("debug", realizations=6), tmp_path, n_parts=2)
+    assert [(c.realization_offset, c.realizations) for c, _ in more] == [(3, 1), (4, 2)]
+    # parts beyond the realizations asked for are an error
+    with pytest.raises(ExperimentError, match="realizations"):
+        condition_tasks(resolve("debug", realizations=2), tmp_path)
+
+
+def test_split_runs_merge_in_the_loader(tmp_path):
+    rng = np.random.default_rng(0)
+    rewards = rng.normal(size=(5, 70))
+    write_metrics(tmp_path / "part0" / "metrics.csv", rewards[:2])
+    write_metrics(tmp_path / "part2" / "metrics.csv", rewards[2:], offset=2)
+    m = stats.load_metrics(tmp_path)
+    assert m.realization.tolist() == [0, 1, 2, 3, 4] and m.n_games == 70
+    np.testing.assert_array_equal(m.reward, rewards)
+    write_metrics(tmp_path / "part1" / "metrics.csv", rewards[1:2], offset=1)
+    with pytest.raises(stats.StatsError, match="appears twice"):
+        stats.load_metrics(tmp_path)
+
+
+def test_unfinished_realizations_are_cut_to_common_games(tmp_path):
+    write_metrics(tmp_path / "part0" / "metrics.csv", np.ones((1, 10)))
+    write_metrics(tmp_path / "part1" / "metrics.csv", np.ones((1, 7)), offset=1)
+    assert stats.load_metrics(tmp_path).n_games == 7
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def _metrics(rewards: np.ndarray, steps: int = 100) -> stats.RunMetrics:
+    R, G = rewards.shape
+    inter = np.tile((np.arange(G) + 1.0) * steps, (R, 1))
+    return stats.RunMetrics(
+        np.arange(R), np.arange(G), {"reward": np.asarray(rewards, float), "interactions": inter}
+    )
+
+
+def test_blocks_final_reward_and_auc_on_a_hand_made_curve():
+    # games 0-99 reward -1, games 100-299 reward +0.5: 6 blocks of 50 games
+    r = np.where(np.arange(300) < 100, -1.0, 0.5)[None, :].repeat(2, axis=0)
+    m = _metrics(r)
+    x, y, x_r = stats.block_curve(m)
+    np.testing.assert_allclose(x, [1, 2, 3, 4, 5, 6])  # 50 games x 100 = 5000 per block
+    np.testing.assert_allclose(y[0], [-1, -1, 0.5, 0.5, 0.5, 0.5])
+    np.testing.assert_allclose(stats.final_reward(m), [0.5 * 200 / 250 - 50 / 250] * 2)
+    np.testing.assert_allclose(stats.auc(m), [(2 * -1 + 4 * 0.5) / 6] * 2)
+    np.testing.assert_allclose(stats.interactions_to_threshold(m, 0.0), [15000, 15000])
+    assert np.isnan(stats.interactions_to_threshold(m, 0.6)).all()  # never reached
+
+
+def test_threshold_crossing_per_realization_uses_its_own_interactions():
+    r = np.full((2, 100), -1.0)
+    r[0, 50:] = 1.0  # realization 0 reaches 0 in its 2nd block
+    m = _metrics(r)
+    m.interactions[0] *= 1.2  # realization 0 ran 120 steps per game
+    cross = stats.interactions_to_threshold(m, 0.0)
+    assert cross[0] == pytest.approx(100 * 120) and math.isnan(cross[1])
+    row = stats.condition_stats("c", m, 0.0)
+    assert row.reached == 1
+    assert row.crossing_mean_curve == pytest.approx(11000)  # block 1 mean (1 - 1) / 2 >= 0
+    assert math.isnan(row.crossing_median)  # median of (12000, never) is never
+
+
+def test_incomplete_last_block_averages_what_it_has():
+    m = _metrics(np.arange(60.0)[None, :])
+    x, y, _ = stats.block_curve(m)
+    np.testing.assert_allclose(y[0], [np.arange(50).mean(), np.arange(50, 60).mean()])
+    np.testing.assert_allclose(x, [5000 / 5000, 6000 / 5000])
+
+
+def _population(rate: float, R: int = 10, G: int = 500, seed: int = 0) -> stats.RunMetrics:
+    rng = np.random.default_rng(seed)
+    g = np.arange(G)
+    return _metrics(-1.5 + 2 * (1 - np.exp(-rate * g)) + 0.5 * rng.standard_normal((R, G)))
+
+
+def test_mann_whitney_separates_clearly_different_conditions():
+    table = stats.summarize({"slow": _population(0.002, seed=1), "fast": _population(0.02, seed=2)})
+    assert table.p_auc[("slow", "fast")] < 0.01
+    slow, fast = table.rows
+    assert fast.auc_mean > slow.auc_mean and fast.final_mean > slow.final_mean
+
+
+def test_mann_whitney_does_not_separate_one_distribution():
+    table = stats.summarize({"a": _population(0.01, seed=3), "b": _population(0.01, seed=4)})
+    assert table.p_auc[("a", "b")] > 0.05
+
+
+def test_mean_sem():
+    mean, sem = stats.mean_sem(np.array([1.0, 2.0, 3.0, 4.0]))
+    assert mean == 2.5 and sem == pytest.approx(np.std([1, 2, 3, 4], ddof=1) / 2)
+    assert math.isnan(stats.mean_sem(np.array([1.0]))[1])
+
+
+def test_stats_csv_and_table(tmp_path):
+    table = stats.summarize({"slow": _population(0.002, seed=1), "fast": _population(0.02, seed=2)})
+    path = stats.write_stats(table, tmp_path / "stats.csv")
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["condition"] for r in rows] == ["slow", "fast"]
+    assert float(rows[0]["p_auc_vs:fast"]) == pytest.approx(table.p_auc[("slow", "fast")])
+    assert rows[0]["p_auc_vs:slow"] == ""  # no test of a condition against itself
+    text = stats.format_table(table)
+    assert "slow" in text and "fast" in text and "Mann-Whitney" in text
+    head, _, first = text.splitlines()[:3]
+    col = head.index("final reward")
+    assert first[col - 2 : col] == "  " and first[col] != " "  # columns aligned
+
+
+def test_missing_metrics_is_a_clear_error(tmp_path):
+    with pytest.raises(stats.StatsError, match="no metrics.csv"):
+        stats.load_metrics(tmp_path)
+
+
+# --------------------------------------------------------------------------- end to end
+
+
+def test_run_panel_end_to_end(tmp_path):
+    """Real training (debug sizes): fig2c's two conditions, its figure and stats.csv."""
+    pytest.importorskip("biodream.training")
+    out = run_panel(
+        PANELS["fig2c"], tmp_path, realizations=2, games=3, preset="debug", progress=False
+    )
+    assert out == tmp_path
+    for d in condition_dirs(PANELS["fig2c"], tmp_path).values():
+        assert (d / "DONE").exists() and stats.load_metrics(d).reward.shape == (2, 3)
+    assert (tmp_path / "fig2c.png").stat().st_size > 1000
+    assert (tmp_path / "fig2c.pdf").stat().st_size > 1000
+    with open(tmp_path / "stats.csv", newline="") as f:
+        assert [r["condition"] for r in csv.DictReader(f)] == ["no dreaming", "dreaming"]
+
+    # the same condition split over two processes gives the same numbers
+    one = Panel(
+        name="fig2c",
+        title="t",
+        world="pong-ram",
+        plot="curves",
+        reports="-",
+        conditions={"dreaming": PANELS["fig2c"].conditions["dreaming"]},
+    )
+    run_panel(
+        one, tmp_path / "split", realizations=2, games=3, preset="debug", jobs=2, progress=False
+    )
+    assert sorted(p.name for p in (tmp_path / "split" / "dreaming").iterdir()) == ["part0", "part1"]
+    a = stats.load_metrics(tmp_path / "dreaming")
+    b = stats.load_metrics(tmp_path / "split" / "dreaming")
+    for name in ("reward", "interactions", "model_xi_error", "entropy", "dream_return"):
+        np.testing.assert_array_equal(a.columns[name], b.columns[name], err_msg=name)
+
+
+def test_inspection_figures_from_real_records(tmp_path):
+    """One real recorded run (dreams and plans) feeds every Pong inspection figure."""
+    pytest.importorskip("biodream.training")
+    both = Panel(
+        name="fig3b",
+        title="t",
+        world="pong-ram",
+        plot="planning",
+        reports="-",
+        realizations=1,
+        games=3,
+        extra={"record": "last"},
+        conditions={"planning": ["phases.n_dreams=1", "phases.n_fut=2"]},
+    )
+    run_panel(both, tmp_path, preset="debug", progress=False)
+    rec = np.load(tmp_path / "planning" / "records" / "dream_2.npz")
+    assert rec["agent.s"].ndim == 3 and rec["xi"].shape[-1] == 4
+    for name in ("fig1c", "fig1d", "fig2a", "fig2b"):
+        (label,) = PANELS[name].conditions
+        link = tmp_path / experiments.slug(label)
+        if not link.exists():
+            link.symlink_to(tmp_path / "planning")
+        paths = experiments.redraw(name, tmp_path, quiet=True)
+        assert all(p.stat().st_size > 1000 for p in paths), name
+
+
+def test_an_unfinished_run_on_another_device_is_not_resumed(tmp_path):
+    cfg = resolve("debug", realizations=2)
+    write_done(tmp_path, cfg, np.zeros((2, 4)))
+    assert condition_tasks(cfg.model_copy(update={"device": "cuda"}), tmp_path) == []
+    (tmp_path / "DONE").unlink()
+    with pytest.raises(ExperimentError, match="device"):
+        condition_tasks(cfg.model_copy(update={"device": "cuda"}), tmp_path)
