@@ -308,9 +308,7 @@ def cmd_train(a: argparse.Namespace) -> int:
     else:
         cfg = _make_config(a)
         if cfg.world not in WORLDS and not cfg.world.startswith("gym:"):
-            raise UserError(
-                f"unknown world {cfg.world!r} (valid: {', '.join(WORLDS)}, gym:<EnvId>)"
-            )
+            raise UserError(f"unknown world {cfg.world!r} (valid: {', '.join(WORLDS)})")
         stamp = time.strftime("%Y%m%d-%H%M%S")
         run_dir = Path(a.out) if a.out else Path("runs") / f"{cfg.world.replace(':', '-')}__{stamp}"
     _check_device(cfg)
@@ -386,7 +384,6 @@ def cmd_worlds(a: argparse.Namespace) -> int:
 
     for name, desc in WORLDS.items():
         print(f"{name:16s} {desc}")
-    print(f"{'gym:<EnvId>':16s} any Gymnasium env with discrete actions (e.g. gym:CartPole-v1)")
     return 0
 
 

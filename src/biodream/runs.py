@@ -101,7 +101,7 @@ class RunDir:
                 )
             if not resume:
                 raise RunError(f"{path} already holds this run; continue it with --resume")
-        elif path.exists() and any(path.iterdir()):
+        elif path.exists() and any(not p.name.endswith(".tmp") for p in path.iterdir()):
             raise RunError(f"{path} is not empty and holds no run; choose another --out")
         path.mkdir(parents=True, exist_ok=True)
         run = cls(path, cfg)
@@ -115,25 +115,43 @@ class RunDir:
 
     # -- metrics ---------------------------------------------------------------------
     def truncate_metrics(self, games_done: int) -> None:
-        """Keep exactly the rows of games < games_done (those the checkpoint covers)."""
+        """Keep exactly the rows of games < games_done (those the checkpoint covers).
+
+        Rows a killed run wrote after its last checkpoint (a half-written last line
+        included) are dropped: the resumed run writes them again. Rows the checkpoint
+        covers are fsynced before it is written, so a missing one means a damaged file.
+        """
         path = self.path / "metrics.csv"
         if not path.exists():
             return
+        if games_done == 0:
+            path.unlink()
+            return
         with open(path, newline="") as f:
             rows = list(csv.reader(f))
-        if not rows:
+        if not rows or rows[0] != list(METRICS):
+            raise RunError(f"{path}: not the metrics.csv of this run (bad header)")
+        gi = METRICS.index("game")
+        keep = [
+            r
+            for r in rows[1:]
+            if len(r) == len(METRICS) and r[gi].isdigit() and int(r[gi]) < games_done
+        ]
+        if len(keep) != games_done * self.cfg.realizations:
+            raise RunError(
+                f"{path}: {len(keep)} rows for the {games_done} games the checkpoint "
+                f"covers, expected {games_done * self.cfg.realizations}; damaged run"
+            )
+        if len(keep) == len(rows) - 1:
             return
-        header, body = rows[0], rows[1:]
-        gi = header.index("game")
-        keep = [r for r in body if len(r) == len(header) and int(r[gi]) < games_done]
-        text = ",".join(header) + "\n" + "".join(",".join(r) + "\n" for r in keep)
+        text = "".join(",".join(r) + "\n" for r in [rows[0], *keep])
         atomic_write_text(path, text)
 
     def append_metrics(self, rows: list[dict]) -> None:
         path = self.path / "metrics.csv"
         new = not path.exists()
         with open(path, "a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=METRICS)
+            w = csv.DictWriter(f, fieldnames=METRICS, lineterminator="\n")
             if new:
                 w.writeheader()
             for row in rows:

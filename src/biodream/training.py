@@ -8,6 +8,7 @@ writes exactly the rows the uninterrupted run would have written.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import signal
@@ -50,8 +51,23 @@ STATE_TENSORS = {
 }
 
 
+def _digest(t: dict[str, torch.Tensor]) -> str:
+    """SHA-256 of names, dtypes, shapes and bytes: a damaged checkpoint is refused, not used."""
+    h = hashlib.sha256()
+    for k in sorted(t):
+        v = t[k].detach().contiguous().cpu()
+        h.update(f"{k}|{v.dtype}|{tuple(v.shape)}|".encode())
+        h.update(v.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
 def save_checkpoint(run: RunDir, sys: System, games_done: int) -> None:
-    """Everything needed to go on after ``games_done`` games, written atomically."""
+    """Everything needed to go on after ``games_done`` games, written atomically.
+
+    ``state.safetensors`` is written to a temporary file and renamed, so a kill leaves
+    either the previous checkpoint or the new one; its metadata holds ``games_done``
+    and a checksum. ``state.json`` repeats ``games_done`` for people (not read back).
+    """
     t: dict[str, torch.Tensor] = {}
     for mod_name, names in STATE_TENSORS.items():
         mod = getattr(sys, mod_name)
@@ -68,7 +84,7 @@ def save_checkpoint(run: RunDir, sys: System, games_done: int) -> None:
         except NotImplementedError:
             exact = False
     run.checkpoint.mkdir(exist_ok=True)
-    meta = {"games_done": str(games_done), "exact_world": str(exact)}
+    meta = {"games_done": str(games_done), "exact_world": str(exact), "sha256": _digest(t)}
     atomic_save_tensors(run.checkpoint / "state.safetensors", t, meta)
     atomic_write_text(
         run.checkpoint / "state.json",
@@ -89,7 +105,10 @@ def load_checkpoint(run: RunDir, sys: System) -> int:
             meta = f.metadata() or {}
         games_done = int(meta["games_done"])
     except (SafetensorError, OSError, KeyError, ValueError) as err:
-        raise RunError(f"{path}: broken checkpoint ({err}); delete it to start over") from None
+        msg = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise RunError(f"{path}: broken checkpoint ({msg}); delete it to start over") from None
+    if "sha256" in meta and meta["sha256"] != _digest(t):
+        raise RunError(f"{path}: damaged checkpoint (checksum mismatch); delete it to start over")
     try:
         for mod_name, names in STATE_TENSORS.items():
             mod = getattr(sys, mod_name)

@@ -19,6 +19,8 @@ WORLDS: dict[str, str] = {
     "pong-pixels": "Pong, ξ = random Gaussian projection (D = dim) of black/white pixels",
     "boxing-pixels": "Boxing, ξ = 36-d autoencoder code of the gray frame; 18 actions",
     "gym:<EnvId>": "any Gymnasium env with Discrete actions and a Box observation",
+    "toy-bandit": "synthetic: only action 1 pays (+1 per step); a known answer for tests",
+    "toy-track": "synthetic: move a point onto a target (+1 per step near it)",
 }
 
 
@@ -65,6 +67,11 @@ _OPTIONS: dict[str, dict[str, _Opt]] = {
         "encoder_seed": _Opt(int, 0, None, "seed to train an encoder, default 0"),
         **_ATARI,
     },
+    "toy-bandit": {
+        "rewarded": _Opt(int, 0, None, "the action that pays, default 1"),
+        "n_actions": _Opt(int, 2, None, "number of actions, default 3"),
+    },
+    "toy-track": {},
     "gym": {
         "encoder": _Opt(str, help="identity, projection or an autoencoder directory"),
         **_PROJECTION,
@@ -102,12 +109,14 @@ def make_world(name: str, seed: int, **options: Any) -> World:
         from biodream.worlds.gym_world import GymWorld
 
         return GymWorld(env_id, seed, **_checked(name, options))
-    from biodream.worlds import atari
+    from biodream.worlds import atari, toy
 
     classes: dict[str, type[World]] = {
         "pong-ram": atari.PongRam,
         "pong-pixels": atari.PongPixels,
         "boxing-pixels": atari.BoxingPixels,
+        "toy-bandit": toy.ToyBandit,
+        "toy-track": toy.ToyTrack,
     }
     if name not in classes:
         raise WorldError(f"unknown world {name!r} (valid: {', '.join(WORLDS)})")
