@@ -157,3 +157,57 @@ def test_params_and_worlds_list():
     assert p.returncode == 0 and "model.lr_W" in p.stdout and "paper" in p.stdout
     w = run("worlds")
     assert w.returncode == 0 and "pong-ram" in w.stdout
+
+
+def test_dream_command_writes_strip_and_gif(tmp_path):
+    out = tmp_path / "run"
+    assert run("train", *TINY, "--games", "2", "--out", str(out)).returncode == 0
+    p = run("dream", str(out))
+    assert p.returncode == 0, p.stderr
+    for name in ("dream_strip.png", "dream.gif", "dream_xi.npz"):
+        assert (out / "dream" / name).stat().st_size > 100
+    line = one_line_error(run("dream", str(tmp_path / "nothing")))
+    assert "no such run directory" in line
+
+
+def test_reproduce_list_and_figure(tmp_path):
+    out = tmp_path / "fig2c"
+    p = run(
+        "reproduce",
+        "fig2c",
+        "--preset",
+        "debug",
+        "--games",
+        "2",
+        "-B",
+        "2",
+        "--out",
+        str(out),
+        "--no-progress",
+    )
+    assert p.returncode == 0, p.stderr
+    assert (out / "fig2c.png").exists() and (out / "stats.csv").exists()
+    assert "Mann-Whitney" in p.stdout
+    (out / "fig2c.png").unlink()
+    assert run("figure", "fig2c", str(out)).returncode == 0
+    assert (out / "fig2c.png").exists()
+    assert "fig2c" in run("list").stdout
+    assert "fig9z" in one_line_error(run("reproduce", "fig9z", "--out", str(out)))
+
+
+def test_encoder_train_tiny(tmp_path):
+    out = tmp_path / "enc"
+    p = run(
+        "encoder",
+        "train",
+        "--world",
+        "boxing",
+        "--frames",
+        "40",
+        "--epochs",
+        "1",
+        "--out",
+        str(out),
+    )
+    assert p.returncode == 0, p.stderr
+    assert any(out.glob("*.safetensors")) and any(out.glob("*.json"))

@@ -235,6 +235,39 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--threads", type=_positive, default=1, help="torch CPU threads")
     b.add_argument("--out", default=None, help="also write the report to this file")
 
+    d = sub.add_parser(
+        "dream",
+        help="watch a trained run dream: real vs dreamed frames",
+        formatter_class=_formatter,
+        description="Load the trained networks of RUN_DIR, play one real game, "
+        "dream one episode from its start, write a PNG strip and a GIF.",
+    )
+    d.add_argument("run_dir", help="a run directory of `biodream train`")
+    d.add_argument("--realization", type=_nonneg, default=0, help="which realization")
+    d.add_argument("--frames", type=_positive, default=6, help="frames in the PNG strip")
+    d.add_argument("--out", default=None, help="output folder (default RUN_DIR/dream)")
+
+    e = sub.add_parser(
+        "encoder", help="train the autoencoder of a pixel world", formatter_class=_formatter
+    )
+    esub = e.add_subparsers(dest="encoder_command", metavar="ACTION", parser_class=_Parser)
+    esub.required = True
+    et = esub.add_parser(
+        "train", help="collect frames with a random policy and train", formatter_class=_formatter
+    )
+    et.add_argument("--world", default="boxing", help="Atari game whose frames to encode")
+    et.add_argument("--out", default="runs/encoders/boxing", help="where to save it")
+    et.add_argument("--frames", type=_positive, default=10_000, help="frames to collect")
+    et.add_argument("--epochs", type=_positive, default=5, help="training epochs")
+    et.add_argument("--seed", type=_nonneg, default=0, help="seed of frames and weights")
+    et.add_argument(
+        "--code-activation",
+        choices=["relu", "linear"],
+        default="relu",
+        help="activation of the 36-d code layer",
+    )
+    et.add_argument("--device", default="cpu", help="torch device")
+
     sub.add_parser(
         "params", help="list every parameter with its preset values", formatter_class=_formatter
     )
@@ -461,6 +494,35 @@ def cmd_bench(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_dream(a: argparse.Namespace) -> int:
+    from .watch import watch_dream
+
+    _threads(None)
+    if not Path(a.run_dir).is_dir():
+        raise UserError(f"{a.run_dir}: no such run directory")
+    for p in watch_dream(Path(a.run_dir), Path(a.out) if a.out else None, a.realization, a.frames):
+        print(p)
+    return 0
+
+
+def cmd_encoder(a: argparse.Namespace) -> int:
+    from .worlds.encoders import encoder_train_main
+
+    _threads(None)
+    _check_device(C.resolve(device=a.device))
+    encoder_train_main(
+        world=a.world,
+        out=a.out,
+        frames=a.frames,
+        epochs=a.epochs,
+        seed=a.seed,
+        device=a.device,
+        code_activation=a.code_activation,
+    )
+    print(f"encoder saved in {a.out}  (use: --set world_options.encoder={a.out})")
+    return 0
+
+
 COMMANDS = {
     "train": cmd_train,
     "params": cmd_params,
@@ -469,6 +531,8 @@ COMMANDS = {
     "figure": cmd_figure,
     "list": cmd_list,
     "bench": cmd_bench,
+    "dream": cmd_dream,
+    "encoder": cmd_encoder,
 }
 
 

@@ -128,6 +128,16 @@ def replay(world: World, actions: np.ndarray, steps: int) -> tuple[list[np.ndarr
     return frames, np.array(xi, float)
 
 
+def real_frames(
+    world: World, game: dict[str, np.ndarray] | None, actions: np.ndarray, steps: int
+) -> tuple[list[np.ndarray], np.ndarray]:
+    """The recorded game's own frames and ξ (realization 0) when the record holds them
+    (``frame``), else a fresh game replayed with its actions (:func:`replay`)."""
+    if game is not None and "frame" in game:
+        return list(game["frame"][: steps + 1]), np.asarray(game["xi"][: steps + 1, 0], float)
+    return replay(world, actions, steps)
+
+
 # --------------------------------------------------------------------------- drawing helpers
 
 
@@ -289,11 +299,12 @@ def plot_dream_frames(panel: Panel, run_dir: Path) -> list[Path]:
     n = int(panel.extra.get("n_frames", 3))
     t_dream = max(0, min(lead_in(dream["action"][:, 0]) + DREAM_OFFSET, len(dream["xi"]) - n))
     try:
-        actions = load_record(d, "game", int(dream["game"]))["action"][:, 0]
+        game = load_record(d, "game", int(dream["game"]))
+        actions = game["action"][:, 0]
     except FigureError:
-        actions = np.zeros(cfg.phases.T_startup + cfg.phases.T, int)
+        game, actions = None, np.zeros(cfg.phases.T_startup + cfg.phases.T, int)
     t_real = max(0, min(lead_in(actions) + REAL_OFFSET, len(actions) + 1 - n))
-    frames, _ = replay(world, actions, t_real + n)
+    frames, _ = real_frames(world, game, actions, t_real + n)
     t_real = max(0, min(t_real, len(frames) - n))
     fig, axes = plt.subplots(2, n, figsize=(2.2 * n, 5), squeeze=False, layout="constrained")
     for i in range(n):
@@ -310,11 +321,12 @@ def plot_perception(panel: Panel, run_dir: Path) -> list[Path]:
     cfg = run_config(d)
     world = _make_world(cfg)
     try:
-        actions = load_record(d, "game")["action"][:, 0]
+        game = load_record(d, "game")
+        actions = game["action"][:, 0]
     except FigureError:
-        actions = np.zeros(cfg.phases.T_startup + cfg.phases.T, int)
+        game, actions = None, np.zeros(cfg.phases.T_startup + cfg.phases.T, int)
     t = min(lead_in(actions) + REAL_OFFSET, len(actions))
-    frames, xi = replay(world, actions, t)
+    frames, xi = real_frames(world, game, actions, t)
     t = min(t, len(frames) - 1)
     spec = world.spec
     xi_in = (xi[t] - spec.xi_offset) / spec.xi_scale

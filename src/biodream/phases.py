@@ -215,6 +215,8 @@ def awake(sys: System, game: int, rec=None) -> GameResult:
             plan_t.append(t)
             plan_xi.append(traj)
         xi_in = sys.xi_in(xi)
+        if rec is not None:
+            rec.frame(sys.worlds[0])
         if acting:
             a, pi = agent.act(xi_in, u_act[k], _u(u_as, t))
             a = torch.where(alive_t, a, noop)
@@ -274,6 +276,7 @@ def awake(sys: System, game: int, rec=None) -> GameResult:
             G_rec, G_out = G_rec + P_rec, G_out + P_out
         agent.update(G_rec, G_out)
     if rec is not None:
+        rec.frame(sys.worlds[0])
         rec.final(sys, xi)
         if plan_t:
             rec.set("plan.t", np.array(plan_t))

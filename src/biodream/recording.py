@@ -68,6 +68,10 @@ class Recorder:
         self.steps["action"].append(act.astype(np.int64))
         self.steps["reward"].append(_np(reward))
 
+    def frame(self, world) -> None:
+        """The real frame of realization 0 (games only): ``frame`` (T + 1, H, W[, 3]) uint8."""
+        self.steps["frame"].append(np.asarray(world.frame(), np.uint8))
+
     def final(self, sys, xi) -> None:
         """The world state after the last step (the T + 1-th ``xi``)."""
         self.steps["xi"].append(_np(xi))

@@ -85,10 +85,12 @@ class RunDir:
         self.checkpoint = self.path / "checkpoint"
 
     @classmethod
-    def create(cls, path: Path, cfg: Config, resume: bool = False) -> RunDir:
+    def create(cls, path: Path, cfg: Config, resume: bool = False, write: bool = True) -> RunDir:
         """Open ``path`` for ``cfg``: new, or (``resume``) the same run to continue.
 
-        A directory that holds a different run is never touched.
+        A directory that holds a different run is never touched. With ``write=False``
+        nothing is written yet: call :meth:`write_config` once the run is known to start
+        (so a bad world option leaves no half-made run directory behind).
         """
         path = Path(path)
         cfg_path = path / "config.json"
@@ -103,11 +105,17 @@ class RunDir:
                 raise RunError(f"{path} already holds this run; continue it with --resume")
         elif path.exists() and any(not p.name.endswith(".tmp") for p in path.iterdir()):
             raise RunError(f"{path} is not empty and holds no run; choose another --out")
-        path.mkdir(parents=True, exist_ok=True)
         run = cls(path, cfg)
-        if not cfg_path.exists():
-            atomic_write_text(cfg_path, cfg.to_json() + "\n")
+        if write:
+            run.write_config()
         return run
+
+    def write_config(self) -> None:
+        """Create the directory and its ``config.json`` (kept if already there)."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        cfg_path = self.path / "config.json"
+        if not cfg_path.exists():
+            atomic_write_text(cfg_path, self.cfg.to_json() + "\n")
 
     @property
     def done(self) -> bool:

@@ -186,10 +186,11 @@ def play_game(sys: System, game: int, run: RunDir | None = None):
 
 def train(cfg: Config, out_dir: Path, progress: bool = True, resume: bool = False) -> Path:
     """Run (or, with ``resume``, continue) one condition into ``out_dir``; returns it."""
-    run = RunDir.create(Path(out_dir), cfg, resume=resume)
+    run = RunDir.create(Path(out_dir), cfg, resume=resume, write=False)
     if run.done:
         return run.path
-    sys = build_system(cfg)
+    sys = build_system(cfg)  # a bad world option fails here, before anything is written
+    run.write_config()
     start = load_checkpoint(run, sys) if resume else 0
     run.truncate_metrics(start)
     bar = None
@@ -241,6 +242,7 @@ def save_weights(run: RunDir, sys: System) -> None:
     for mod_name, names in STATE_TENSORS.items():
         for n in names:
             t[f"{mod_name}.{n}"] = getattr(getattr(sys, mod_name), n)
+    t["xi_min"], t["xi_max"] = sys.xi_min, sys.xi_max  # the range dreams start in
     atomic_save_tensors(run.path / "weights.safetensors", t)
 
 

@@ -1,0 +1,129 @@
+"""``biodream dream RUN_DIR``: load a run's trained networks, play one real game, dream one
+episode from that game's start, and write both as frames (PNG strip + animated GIF).
+
+Dreamed frames are the world's own drawing of the predicted ξ: paddles and ball for Pong
+from RAM, the nearest real frame for the random projection, the decoder for Boxing.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .phases import awake, dream
+from .recording import Recorder
+from .runs import RunError, read_config
+from .training import STATE_TENSORS, build_system, load_weights
+
+
+def _trained_tensors(run_dir: Path) -> tuple[dict[str, torch.Tensor], str]:
+    for name in ("weights.safetensors", "checkpoint/state.safetensors"):
+        path = run_dir / name
+        if path.exists():
+            return load_weights(path), name
+    raise RunError(f"{run_dir}: no trained weights yet (weights.safetensors or checkpoint/)")
+
+
+def watch_dream(
+    run_dir: Path, out: Path | None = None, realization: int = 0, frames: int = 6, fps: int = 8
+) -> list[Path]:
+    """Write ``dream_strip.png`` and ``dream.gif`` (real | dreamed) for one realization."""
+    run_dir = Path(run_dir)
+    cfg = read_config(run_dir)
+    if not 0 <= realization - cfg.realization_offset < cfg.realizations:
+        lo = cfg.realization_offset
+        raise RunError(
+            f"realization {realization} not in this run ({lo}..{lo + cfg.realizations - 1})"
+        )
+    b = realization - cfg.realization_offset
+    tensors, source = _trained_tensors(run_dir)
+    one = cfg.model_copy(
+        update={"realizations": 1, "realization_offset": realization, "record": []}
+    )
+    # watch only: nothing learns, the dream starts where the real game started
+    one = one.model_copy(
+        update={
+            "agent": one.agent.model_copy(
+                update={"learn_awake": False, "learn_dream": False, "start_learn": 0}
+            ),
+            "model": one.model.model_copy(update={"freeze_after": 0}),
+            "phases": one.phases.model_copy(update={"dream_init": "start", "n_fut": 0}),
+        }
+    )
+    sys = build_system(one)
+    for mod_name, names in STATE_TENSORS.items():
+        for n in names:
+            getattr(getattr(sys, mod_name), n).copy_(tensors[f"{mod_name}.{n}"][b : b + 1])
+    if "xi_min" in tensors:
+        sys.xi_min.copy_(tensors["xi_min"][b : b + 1])
+        sys.xi_max.copy_(tensors["xi_max"][b : b + 1])
+    real, imagined = Recorder(), Recorder()
+    awake(sys, cfg.games, real)
+    dream(sys, cfg.games, 0, imagined)
+    world = sys.worlds[0]
+    rd = {k: np.stack(v) for k, v in real.steps.items()}
+    dd = {k: np.stack(v) for k, v in imagined.steps.items()}
+    start = cfg.phases.T_startup
+    real_frames = list(rd["frame"][start:])
+    warm = cfg.phases.T_warmup
+    dream_frames = [world.draw(x) for x in dd["xi"][warm:, 0]]
+    out = Path(out) if out else run_dir / "dream"
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [
+        _strip(real_frames, dream_frames, frames, out / "dream_strip.png", source),
+        _gif(real_frames, dream_frames, out / "dream.gif", fps),
+    ]
+    np.savez_compressed(
+        out / "dream_xi.npz",
+        real_xi=rd["xi"][:, 0],
+        dream_xi=dd["xi"][:, 0],
+        dream_pi=dd["agent.pi"][:, 0],
+        dream_r_hat=dd["model.r_hat"][:, 0],
+    )
+    paths.append(out / "dream_xi.npz")
+    return paths
+
+
+def _rgb(frame: np.ndarray) -> np.ndarray:
+    f = np.asarray(frame)
+    return np.repeat(f[..., None], 3, -1) if f.ndim == 2 else f[..., :3]
+
+
+def _strip(real, dreamed, n, path: Path, source: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = max(1, min(n, len(real), len(dreamed)))
+    idx = np.linspace(0, min(len(real), len(dreamed)) - 1, n).astype(int)
+    fig, axes = plt.subplots(2, n, figsize=(1.8 * n, 4.6), squeeze=False, layout="constrained")
+    for i, t in enumerate(idx):
+        for row, frames, name in ((0, real, "real"), (1, dreamed, "dream")):
+            ax = axes[row, i]
+            ax.imshow(_rgb(frames[t]), interpolation="nearest")
+            ax.set_title(f"{name}, step {t}", fontsize=7)
+            ax.axis("off")
+    fig.suptitle(
+        f"real game (top) and a dream from its start (bottom); weights: {source}", fontsize=7
+    )
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _gif(real, dreamed, path: Path, fps: int) -> Path:
+    from PIL import Image
+
+    n = min(len(real), len(dreamed))
+    pics = []
+    for t in range(n):
+        a, b = _rgb(real[t]), _rgb(dreamed[t])
+        h = max(a.shape[0], b.shape[0])
+        a, b = (np.pad(f, ((0, h - f.shape[0]), (0, 0), (0, 0))) for f in (a, b))
+        gap = np.full((h, 4, 3), 255, np.uint8)
+        pics.append(Image.fromarray(np.concatenate([a, gap, b], 1).astype(np.uint8)))
+    pics[0].save(path, save_all=True, append_images=pics[1:], duration=int(1000 / fps), loop=0)
+    return path
