@@ -179,3 +179,38 @@ def test_weights_stay_finite_and_rates_are_sane(tmp_path):
         assert 0 < float(r["model_rate"]) < 1
         assert 0 <= float(r["agent_rate"]) < 1
         assert -3 <= float(r["reward"]) <= 2
+
+
+def test_compiled_model_kernel_equals_torch_adam():
+    """The fused rank-1 Adam pass (model.kernel=compiled) gives torch.optim.Adam's numbers,
+    freeze mask included, and the same checkpointable optimizer state."""
+    out = {}
+    for kernel in ("torch", "compiled"):
+        cfg = resolve(
+            "authors",
+            [
+                "agent.start_learn=0",
+                f"model.kernel={kernel}",
+                "model.N=64",
+                "agent.N=32",
+                "phases.T=12",
+                "phases.T_startup=3",
+                "model.freeze_after=20",
+                "phases.n_fut=2",
+            ],
+            world="toy-track",
+            realizations=3,
+            games=3,
+            dtype="float64",
+        )
+        sys = build_system(cfg)
+        assert (sys.model.fused is not None) == (kernel == "compiled")
+        for g in range(3):
+            awake(sys, g)
+            dream(sys, g, 0)
+        out[kernel] = (_weights(sys), sys.model.state_tensors())
+    for k, w in out["torch"][0].items():
+        torch.testing.assert_close(w, out["compiled"][0][k], rtol=1e-10, atol=1e-13)
+    assert out["torch"][1].keys() == out["compiled"][1].keys()
+    for k, v in out["torch"][1].items():
+        torch.testing.assert_close(v, out["compiled"][1][k].to(v.dtype), rtol=1e-9, atol=1e-15)

@@ -86,6 +86,28 @@ def add_condition_options(p: argparse.ArgumentParser, *, world: bool = True) -> 
     )
 
 
+def add_backend_options(p: argparse.ArgumentParser) -> None:
+    """Where the trainings of a command that runs many run (see biodream.parallel)."""
+    p.add_argument(
+        "--jobs",
+        "-j",
+        type=_positive,
+        default=None,
+        help="parallel trainings (default: all cores; with --backend ray, the cluster's CPUs)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="local processes, or Ray tasks (pip install 'biodream[ray]')",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster to use, e.g. auto or HOST:6379 (default: a local Ray instance)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="biodream",
@@ -208,11 +230,39 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--out", default=None, help="directory of the panel's runs (default runs/<panel>)"
     )
-    r.add_argument(
-        "--jobs", "-j", type=_positive, default=None, help="parallel processes (default: all cores)"
-    )
+    add_backend_options(r)
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_condition_options(r, world=False)
+
+    w = sub.add_parser(
+        "sweep",
+        help="train every point of a parameter grid",
+        formatter_class=_formatter,
+        description="Train one run per point of the cartesian product of the --grid values, "
+        "into OUT/<key=value__...>/ (skipping points already done with the same config, "
+        "resuming unfinished ones), then print each point's final reward (and write "
+        "OUT/summary.csv).",
+    )
+    w.add_argument(
+        "--grid",
+        action="append",
+        required=True,
+        metavar="KEY=V1,V2",
+        help="a parameter and its values, e.g. --grid model.lr_W=0.001,0.002 "
+        "(repeatable: the cartesian product)",
+    )
+    w.add_argument(
+        "--realizations",
+        "-B",
+        type=_positive,
+        default=None,
+        help="realizations per grid point (default 1)",
+    )
+    w.add_argument("--games", type=_nonneg, default=None, help="awake games (default 2000)")
+    w.add_argument("--out", default="runs/sweep", help="directory of the sweep's runs")
+    add_backend_options(w)
+    w.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_condition_options(w)
 
     f = sub.add_parser(
         "figure", help="redraw a panel from its saved runs", formatter_class=_formatter
@@ -420,6 +470,18 @@ def cmd_worlds(a: argparse.Namespace) -> int:
     return 0
 
 
+def _jobs(a: argparse.Namespace) -> int:
+    if a.address and a.backend != "ray":
+        raise UserError("--address needs --backend ray")
+    if a.jobs:
+        return a.jobs
+    if a.backend == "ray":
+        from .parallel import ray_cpus
+
+        return ray_cpus(a.address)
+    return os.cpu_count() or 1
+
+
 def cmd_reproduce(a: argparse.Namespace) -> int:
     from .experiments import get_panel, run_panel
 
@@ -441,11 +503,45 @@ def cmd_reproduce(a: argparse.Namespace) -> int:
         games=a.games,
         preset=a.preset,
         extra_overrides=extra,
-        jobs=a.jobs or (os.cpu_count() or 1),
+        jobs=_jobs(a),
         device=a.device or "cpu",
         progress=not a.no_progress,
+        backend=a.backend,
+        address=a.address,
     )
     print(f"{panel.name}: done in {time.time() - t0:.0f} s; figures and stats in {out}")
+    return 0
+
+
+def cmd_sweep(a: argparse.Namespace) -> int:
+    from .sweep import parse_grid, run_sweep
+    from .worlds import WORLDS
+
+    grid = parse_grid(a.grid)
+    _threads(a.threads)
+    if a.world and a.world not in WORLDS and not a.world.startswith("gym:"):
+        raise UserError(f"unknown world {a.world!r} (valid: {', '.join(WORLDS)})")
+    if a.device:
+        _check_device(C.resolve(device=a.device))
+    t0 = time.time()
+    table = run_sweep(
+        grid,
+        Path(a.out),
+        preset=a.preset,
+        overrides=a.overrides,
+        jobs=_jobs(a),
+        progress=not a.no_progress,
+        backend=a.backend,
+        address=a.address,
+        world=a.world,
+        realizations=a.realizations,
+        games=a.games,
+        seed=a.seed,
+        device=a.device,
+        dtype=a.dtype,
+    )
+    print(table)
+    print(f"sweep: done in {time.time() - t0:.0f} s; runs and summary.csv in {a.out}")
     return 0
 
 
@@ -528,6 +624,7 @@ COMMANDS = {
     "params": cmd_params,
     "worlds": cmd_worlds,
     "reproduce": cmd_reproduce,
+    "sweep": cmd_sweep,
     "figure": cmd_figure,
     "list": cmd_list,
     "bench": cmd_bench,
@@ -539,6 +636,7 @@ COMMANDS = {
 def main(argv: list[str] | None = None) -> int:
     from .experiments import ExperimentError
     from .figures import FigureError
+    from .parallel import TaskError
     from .runs import RunError
     from .stats import StatsError
     from .training import TrainingDiverged
@@ -557,6 +655,7 @@ def main(argv: list[str] | None = None) -> int:
         ExperimentError,
         FigureError,
         StatsError,
+        TaskError,
     ) as err:
         print(f"biodream: error: {err}", file=sys.stderr)
         return 2

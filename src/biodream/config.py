@@ -94,6 +94,12 @@ class ModelConfig(NeuronConfig):
     delta_clip: float | None = Field(
         None, gt=0, description="|Δξ*| above this is set to 0 (None: the world's own value)"
     )
+    kernel: Literal["auto", "torch", "compiled"] = Field(
+        "auto",
+        description="W's learning step: torch.optim.Adam, or one compiled pass fusing the "
+        "rank-1 gradient, Adam and the next W ŝ (same maths); auto: compiled when N >= 256 "
+        "and torch.compile works here",
+    )
     freeze_after: int | None = Field(
         None, ge=0, description="stop model learning after this many interactions (Fig 2E)"
     )

@@ -14,19 +14,15 @@ records.
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import re
-import sys
 from collections.abc import Sequence
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from biodream.config import Config, build_config, load_config, resolve
+from biodream import parallel
+from biodream.config import Config, load_config, resolve
 
 
 class ExperimentError(ValueError):
@@ -367,48 +363,43 @@ def condition_tasks(cfg: Config, cond_dir: Path, n_parts: int = 1) -> list[tuple
 
 
 def _train(cfg: Config, out_dir: Path, progress: bool) -> Path:
-    """Train one (part of a) condition; an unfinished directory is resumed."""
-    from biodream.training import train
-
-    resume = (Path(out_dir) / "config.json").exists()
-    return train(cfg, out_dir, progress=progress, resume=resume)
+    """Train one (part of a) condition in this process; an unfinished directory is resumed."""
+    return parallel.train_one(cfg, out_dir, progress)
 
 
-def _init_worker() -> None:
-    os.environ["OMP_NUM_THREADS"] = "1"
-    os.environ["MKL_NUM_THREADS"] = "1"
-    import torch
+def _execute(
+    tasks: list[tuple[Config, Path]],
+    jobs: int,
+    progress: bool,
+    backend: str = "local",
+    address: str | None = None,
+) -> None:
+    """Serial local trainings go through :func:`_train`; the others through
+    :func:`biodream.parallel.run_tasks` (worker processes or Ray tasks)."""
+    try:
+        if backend == "local" and (jobs <= 1 or len(tasks) <= 1):
+            for cfg, d in tasks:
+                _train(cfg, d, progress)
+        else:
+            parallel.run_tasks(tasks, jobs, progress, backend, address)
+    except parallel.TaskError as err:
+        raise ExperimentError(str(err)) from err
 
-    torch.set_num_threads(1)
-    torch.set_num_interop_threads(1)
 
+def plan_tasks(
+    configs: dict[str, Config], dirs: dict[str, Path], jobs: int = 1
+) -> tuple[list[tuple[Config, Path]], int]:
+    """The trainings still needed for the conditions ``configs`` (label → config) in
+    ``dirs`` (label → directory), and how many conditions are already done.
 
-def _train_worker(cfg_json: str, out_dir: str) -> str:
-    cfg = build_config(json.loads(cfg_json))
-    return str(_train(cfg, Path(out_dir), progress=False))
-
-
-def _execute(tasks: list[tuple[Config, Path]], jobs: int, progress: bool) -> None:
-    if jobs <= 1 or len(tasks) <= 1:
-        for cfg, d in tasks:
-            _train(cfg, d, progress)
-        return
-    ctx = get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
-    with ProcessPoolExecutor(
-        max_workers=min(jobs, len(tasks)), mp_context=ctx, initializer=_init_worker
-    ) as pool:
-        futures = {pool.submit(_train_worker, cfg.to_json(), str(d)): d for cfg, d in tasks}
-        remaining = set(futures)
-        while remaining:
-            done, remaining = wait(remaining, return_when=FIRST_EXCEPTION)
-            for f in done:
-                err = f.exception()
-                if err is not None:
-                    for g in remaining:
-                        g.cancel()
-                    raise ExperimentError(f"training {futures[f]} failed: {err}") from err
-                if progress:
-                    print(f"done: {futures[f]}", flush=True)
+    With more ``jobs`` than conditions still to train, each one's realizations are split
+    into ``part<k>/`` runs so that every job has work (see :func:`condition_tasks`).
+    """
+    # Ask each condition once with one part to learn which still need work.
+    pending = [label for label in configs if condition_tasks(configs[label], dirs[label])]
+    n_parts = math.ceil(jobs / len(pending)) if pending else 1
+    tasks = [t for label in pending for t in condition_tasks(configs[label], dirs[label], n_parts)]
+    return tasks, len(configs) - len(pending)
 
 
 def run_panel(
@@ -421,6 +412,8 @@ def run_panel(
     jobs: int = 1,
     device: str = "cpu",
     progress: bool = True,
+    backend: str = "local",
+    address: str | None = None,
 ) -> Path:
     """Train every condition of ``panel`` under ``out``, then draw it and write its stats.
 
@@ -428,7 +421,8 @@ def run_panel(
     config.  With ``jobs`` > 1, conditions run in parallel processes (one torch thread
     each) and, when there are more jobs than conditions, a condition's realizations are
     split into ``part<k>/`` runs (``realization_offset`` = k: same numbers as one run).
-    Returns ``out``.
+    ``backend="ray"`` runs them as Ray tasks instead, on the cluster at ``address``
+    (see :mod:`biodream.parallel`). Returns ``out``.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -436,18 +430,13 @@ def run_panel(
         label: condition_config(panel, label, realizations, games, preset, extra_overrides, device)
         for label in panel.conditions
     }
-    dirs = condition_dirs(panel, out)
-    # Ask each condition once with one part to learn which still need work.
-    pending = [label for label in configs if condition_tasks(configs[label], dirs[label])]
-    n_parts = math.ceil(jobs / len(pending)) if pending else 1
-    tasks = [t for label in pending for t in condition_tasks(configs[label], dirs[label], n_parts)]
+    tasks, skipped = plan_tasks(configs, condition_dirs(panel, out), jobs)
     if progress:
-        skipped = len(configs) - len(pending)
         print(
             f"{panel.name}: {len(tasks)} training run(s), {skipped} condition(s) already done",
             flush=True,
         )
-    _execute(tasks, jobs, progress)
+    _execute(tasks, jobs, progress, backend, address)
     redraw(panel.name, out)
     return out
 

@@ -101,6 +101,121 @@ class BatchedAdam:
                 }
 
 
+def _rank1_adam_pass(
+    W,
+    m,
+    v,
+    post,
+    pre,
+    s_hat_next,
+    offdiag,
+    active,
+    lr_bc1,
+    bc2_sqrt,
+    b1: float,
+    b2: float,
+    eps: float,
+):
+    """One memory pass: g = outer(post, pre) ⊙ offdiag; Adam ascent on W (torch's update,
+    maximize=True); returns the next recurrent input W ŝ_next. ``active`` (B, 1, 1) bool
+    leaves a realization untouched."""
+    g = -(post.unsqueeze(-1) * pre.unsqueeze(-2)) * offdiag
+    m_new = b1 * m + (1 - b1) * g
+    v_new = b2 * v + (1 - b2) * g * g
+    W_new = W - lr_bc1 * m_new / (v_new.sqrt() / bc2_sqrt + eps)
+    m.copy_(torch.where(active, m_new, m))
+    v.copy_(torch.where(active, v_new, v))
+    W.copy_(torch.where(active, W_new, W))
+    return torch.bmm(W, s_hat_next.unsqueeze(-1)).squeeze(-1)
+
+
+_COMPILED: dict[str, object] = {}
+
+
+def compiled_rank1_adam():
+    """The compiled form of :func:`_rank1_adam_pass` (static shapes), or None if torch.compile
+    cannot build it here (no C++ compiler, unsupported platform)."""
+    if "fn" not in _COMPILED:
+        try:
+            fn = torch.compile(_rank1_adam_pass, dynamic=False)
+            z = torch.zeros(1, 2, 2)
+            fn(
+                z.clone(),
+                z.clone(),
+                z.clone(),
+                z[:, 0],
+                z[:, 0],
+                z[:, 0],
+                z[0],
+                z[:, :1, :1] == 0,
+                z[:, :1, :1],
+                z[:, :1, :1] + 1,
+                0.9,
+                0.999,
+                1e-5,
+            )
+            _COMPILED["fn"] = fn
+        except Exception:  # noqa: BLE001 - any failure means: use torch.optim.Adam
+            _COMPILED["fn"] = None
+    return _COMPILED["fn"]
+
+
+class Rank1Adam:
+    """Adam ascent on batched W (B, N, N) whose gradient is the rank-1 outer(post, pre) with
+    zero diagonal, one compiled pass per step that also returns the next W ŝ.
+
+    Same update as :class:`BatchedAdam` (torch.optim.Adam, maximize=True), per realization,
+    without writing the gradient to memory: ~3 of the ~9 bytes-per-weight passes fewer.
+    """
+
+    def __init__(self, W: torch.Tensor, lr: float, adam: AdamConfig, fn):
+        self.W, self.lr, self.fn = W, lr, fn
+        self.b1, self.b2, self.eps = adam.beta1, adam.beta2, adam.eps
+        self.m = torch.zeros_like(W)
+        self.v = torch.zeros_like(W)
+        self.steps = np.zeros(W.shape[0], np.int64)
+        N = W.shape[-1]
+        self.offdiag = 1.0 - torch.eye(N, device=W.device, dtype=W.dtype)
+
+    def step(self, post, pre, s_hat_next, mask=None) -> torch.Tensor:
+        keep = np.ones(len(self.steps), bool) if mask is None else mask.cpu().numpy()
+        self.steps += keep
+        t = np.maximum(self.steps, 1).astype(np.float64)
+        shape = (-1, 1, 1)
+        dev, dt = self.W.device, self.W.dtype
+        lr_bc1 = torch.as_tensor(self.lr / (1 - self.b1**t), dtype=dt).to(dev).view(shape)
+        bc2 = torch.as_tensor(np.sqrt(1 - self.b2**t), dtype=dt).to(dev).view(shape)
+        active = torch.as_tensor(keep).to(dev).view(shape)
+        return self.fn(
+            self.W,
+            self.m,
+            self.v,
+            post,
+            pre,
+            s_hat_next,
+            self.offdiag,
+            active,
+            lr_bc1,
+            bc2,
+            self.b1,
+            self.b2,
+            self.eps,
+        )
+
+    def state_tensors(self) -> dict[str, torch.Tensor]:
+        if not self.steps.any():
+            return {}
+        step = torch.as_tensor(self.steps, dtype=torch.float32)
+        return {"W.adam.exp_avg": self.m, "W.adam.exp_avg_sq": self.v, "W.adam.step": step}
+
+    def load_state_tensors(self, data: dict[str, torch.Tensor]) -> None:
+        if "W.adam.step" not in data:
+            return
+        self.m.copy_(data["W.adam.exp_avg"])
+        self.v.copy_(data["W.adam.exp_avg_sq"])
+        self.steps = data["W.adam.step"].cpu().numpy().astype(np.int64).reshape(-1)
+
+
 class SpikingModule:
     """Weights, state and dynamics of one recurrent LIF module (B realizations)."""
 
@@ -129,15 +244,24 @@ class SpikingModule:
         self.state = lif_init(self.B, self.N, self.lif, device=self.device, dtype=self.dtype)
         return self.state
 
-    def step(self, x: torch.Tensor, u: torch.Tensor | None = None) -> LIFState:
-        """Advance Δt with input I = W_in x, x (B, n_in)."""
+    def step(
+        self, x: torch.Tensor, u: torch.Tensor | None = None, rec: torch.Tensor | None = None
+    ) -> LIFState:
+        """Advance Δt with input I = W_in x, x (B, n_in); ``rec``: W ŝ if already known."""
         I = torch.bmm(self.W_in, x.unsqueeze(-1)).squeeze(-1)
-        self.state = lif_step(self.state, self.W, I, self.lif, u)
+        self.state = lif_step(self.state, self.W, I, self.lif, u, rec)
         return self.state
 
     def p(self) -> torch.Tensor:
         """Pseudo-derivative at the current v, (B, N)."""
         return pseudo_derivative(self.state.v, self.lif)
+
+    def state_tensors(self) -> dict[str, torch.Tensor]:
+        """Optimizer state, for checkpoints."""
+        return self.opt.state_tensors()
+
+    def load_state_tensors(self, data: dict[str, torch.Tensor]) -> None:
+        self.opt.load_state_tensors(data)
 
     def _zero_diag(self, G: torch.Tensor) -> None:
         G.diagonal(dim1=-2, dim2=-1).zero_()
@@ -188,14 +312,17 @@ class WorldModel(SpikingModule):
         z = np.zeros((len(rngs), 1, c.N))
         self.R_xi = self._t(np.zeros((len(rngs), D, c.N)))
         self.R_r = self._t(z)
-        self.opt = BatchedAdam(
-            {
-                "W": (self.W, c.lr_W),
-                "R_xi": (self.R_xi, c.lr_R_xi),
-                "R_r": (self.R_r, c.lr_R_r),
-            },
-            adam,
-        )
+        fn = None
+        if c.kernel == "compiled" or (c.kernel == "auto" and c.N >= 256):
+            fn = compiled_rank1_adam()
+            if fn is None and c.kernel == "compiled":
+                raise RuntimeError("model.kernel=compiled: torch.compile does not work here")
+        self.fused = Rank1Adam(self.W, c.lr_W, adam, fn) if fn is not None else None
+        params = {"R_xi": (self.R_xi, c.lr_R_xi), "R_r": (self.R_r, c.lr_R_r)}
+        if self.fused is None:
+            params = {"W": (self.W, c.lr_W), **params}
+        self.opt = BatchedAdam(params, adam)
+        self._rec_next: torch.Tensor | None = None
         self._eye = torch.eye(K, device=device, dtype=dtype) * c.c_a
 
     def predict(
@@ -203,7 +330,8 @@ class WorldModel(SpikingModule):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Step on [c_a onehot(a), ξ_in]; returns Δξ̂ (B, D) and r̂ (B,)."""
         x = torch.cat([self._eye[action], xi_in], dim=-1)
-        s = self.step(x, u_spike)
+        rec, self._rec_next = self._rec_next, None
+        s = self.step(x, u_spike, rec)
         dxi_hat = torch.bmm(self.R_xi, s.s_bar.unsqueeze(-1)).squeeze(-1)
         r_hat = torch.bmm(self.R_r, s.s_bar.unsqueeze(-1)).reshape(self.B)
         return dxi_hat, r_hat
@@ -212,8 +340,29 @@ class WorldModel(SpikingModule):
         """One Adam ascent step of the world-model rule (SPEC §4) with errors ε_ξ, ε_r."""
         st, g = self.state, self.opt.grads
         post = model_post(eps_xi, eps_r, self.p(), self.R_xi, self.R_r, self.c.c_rec_r)
-        torch.mul(post.unsqueeze(-1), st.e.unsqueeze(-2), out=g["W"])  # G_rec
-        self._zero_diag(g["W"])
+        if self.fused is None:
+            torch.mul(post.unsqueeze(-1), st.e.unsqueeze(-2), out=g["W"])  # G_rec
+            self._zero_diag(g["W"])
         torch.mul(eps_xi.unsqueeze(-1), st.s_bar.unsqueeze(-2), out=g["R_xi"])  # G_ξ
         torch.mul(eps_r.view(-1, 1, 1), st.s_bar.unsqueeze(-2), out=g["R_r"])  # G_r
         self.opt.step(mask)
+        if self.fused is not None:  # G_rec, Adam on W and the next W ŝ in one pass
+            p = self.lif
+            s_hat_next = p.d_s * st.s_hat + (1.0 - p.d_s) * st.s
+            self._rec_next = self.fused.step(post, st.e, s_hat_next, mask)
+
+    def reset(self) -> LIFState:
+        self._rec_next = None
+        return super().reset()
+
+    def state_tensors(self) -> dict[str, torch.Tensor]:
+        """Adam states of W, R^ξ, R^r (same names whichever kernel runs W)."""
+        out = self.opt.state_tensors()
+        if self.fused is not None:
+            out.update(self.fused.state_tensors())
+        return out
+
+    def load_state_tensors(self, data: dict[str, torch.Tensor]) -> None:
+        self.opt.load_state_tensors(data)
+        if self.fused is not None:
+            self.fused.load_state_tensors(data)

@@ -72,6 +72,7 @@ def lif_step(
     I: torch.Tensor,
     p: LIFParameters,
     u: torch.Tensor | None = None,
+    rec: torch.Tensor | None = None,
 ) -> LIFState:
     """One Δt of the module: the five updates of SPEC §2 in order.
 
@@ -80,9 +81,11 @@ def lif_step(
         W: recurrent weights (B, N, N), ``W[b, i, j]`` from j to i, zero diagonal.
         I: external input current (B, N).
         u: uniforms (B, N) for stochastic spiking (needed only when ``p.stochastic``).
+        rec: W ŝ when the caller already has it (a fused learning pass computes it).
     """
     s_hat = p.d_s * state.s_hat + (1.0 - p.d_s) * state.s
-    rec = torch.bmm(W, s_hat.unsqueeze(-1)).squeeze(-1)
+    if rec is None:
+        rec = torch.bmm(W, s_hat.unsqueeze(-1)).squeeze(-1)
     v = p.d_m * state.v + (1.0 - p.d_m) * (rec + I + p.h) - p.w_res * state.s
     e = p.d_m * state.e + (1.0 - p.d_m) * s_hat
     if p.stochastic:

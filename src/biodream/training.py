@@ -73,7 +73,7 @@ def save_checkpoint(run: RunDir, sys: System, games_done: int) -> None:
         mod = getattr(sys, mod_name)
         for n in names:
             t[f"{mod_name}.{n}"] = getattr(mod, n)
-        for k, v in mod.opt.state_tensors().items():
+        for k, v in mod.state_tensors().items():
             t[f"{mod_name}.{k}"] = v
     t["xi_min"], t["xi_max"], t["xi_start"] = sys.xi_min, sys.xi_max, sys.xi_start
     t["interactions"] = torch.as_tensor(sys.interactions)
@@ -115,7 +115,7 @@ def load_checkpoint(run: RunDir, sys: System) -> int:
             for n in names:
                 getattr(mod, n).copy_(t[f"{mod_name}.{n}"])
             prefix = f"{mod_name}."
-            mod.opt.load_state_tensors(
+            mod.load_state_tensors(
                 {k[len(prefix) :]: v for k, v in t.items() if k.startswith(prefix)}
             )
         for name in ("xi_min", "xi_max", "xi_start"):

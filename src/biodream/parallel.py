@@ -1,0 +1,182 @@
+"""Where trainings run: in this process, in a local process pool, or as tasks on Ray.
+
+A *task* is one (Config, run directory) pair; :func:`run_tasks` trains every task into its
+directory, resuming one that holds an unfinished run. The results are the run directories
+themselves, so whichever backend ran them, ``biodream figure`` and ``--resume`` read them
+the same way, and the numbers do not depend on the backend: every random draw is keyed
+by (seed, realization, game) and each task uses one torch thread.
+
+Backends:
+
+- ``local``: ``jobs`` <= 1 (or one task) trains in this process, one task after the
+  other; otherwise a pool of ``jobs`` worker processes (forkserver on Linux).
+- ``ray``: one Ray task per run directory (``num_cpus=1``) on the cluster at ``address``
+  (``"auto"``: the one this machine belongs to) or on a local Ray instance with ``jobs``
+  CPUs when ``address`` is None. Every node needs the same biodream installed and must
+  see the run directories at the same (absolute) path: a shared filesystem.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections.abc import Sequence
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from biodream.config import Config, build_config
+
+BACKENDS = ("local", "ray")
+
+Task = tuple[Config, Path]
+
+
+class TaskError(RuntimeError):
+    """A training task failed, or the backend cannot run (one-line message)."""
+
+
+def train_one(cfg: Config, out_dir: Path, progress: bool) -> Path:
+    """Train one task; a directory that already holds its config is resumed."""
+    from biodream.training import train
+
+    resume = (Path(out_dir) / "config.json").exists()
+    return train(cfg, out_dir, progress=progress, resume=resume)
+
+
+def one_thread() -> None:
+    """One torch (and BLAS) thread in this worker: tasks share the machine's cores."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ["MKL_NUM_THREADS"] = "1"
+    import torch
+
+    torch.set_num_threads(1)
+    try:
+        torch.set_num_interop_threads(1)
+    except RuntimeError:  # already set, or parallel work already started in this process
+        pass
+
+
+def train_from_json(cfg_json: str, out_dir: str) -> str:
+    """What a worker process or a Ray task runs: JSON in, the run directory out."""
+    one_thread()
+    cfg = build_config(json.loads(cfg_json))
+    return str(train_one(cfg, Path(out_dir), progress=False))
+
+
+def _one_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def run_tasks(
+    tasks: Sequence[Task],
+    jobs: int = 1,
+    progress: bool = True,
+    backend: str = "local",
+    address: str | None = None,
+) -> None:
+    """Train every task into its directory with ``backend``; the first failure stops
+    the others (their last checkpoints are kept) and raises :class:`TaskError`."""
+    tasks = [(cfg, Path(d)) for cfg, d in tasks]
+    if backend == "local":
+        _run_local(tasks, jobs, progress)
+    elif backend == "ray":
+        _run_ray(tasks, jobs, progress, address)
+    else:
+        raise TaskError(f"unknown backend {backend!r} (valid: {', '.join(BACKENDS)})")
+
+
+# --------------------------------------------------------------------------- local
+
+
+def _run_local(tasks: list[Task], jobs: int, progress: bool) -> None:
+    if jobs <= 1 or len(tasks) <= 1:
+        for cfg, d in tasks:
+            train_one(cfg, d, progress)
+        return
+    ctx = get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
+    with ProcessPoolExecutor(
+        max_workers=min(jobs, len(tasks)), mp_context=ctx, initializer=one_thread
+    ) as pool:
+        futures = {pool.submit(train_from_json, cfg.to_json(), str(d)): d for cfg, d in tasks}
+        remaining = set(futures)
+        while remaining:
+            done, remaining = wait(remaining, return_when=FIRST_EXCEPTION)
+            for f in done:
+                err = f.exception()
+                if err is not None:
+                    for g in remaining:
+                        g.cancel()
+                    raise TaskError(f"training {futures[f]} failed: {_one_line(err)}") from err
+                if progress:
+                    print(f"done: {futures[f]}", flush=True)
+
+
+# --------------------------------------------------------------------------- ray
+
+
+def import_ray() -> Any:
+    """The ``ray`` module, or a one-line :class:`TaskError` saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise TaskError("Ray is not installed: pip install 'biodream[ray]'") from None
+    return ray
+
+
+def connect_ray(address: str | None = None, jobs: int | None = None) -> Any:
+    """Connect to the Ray cluster at ``address`` (``"auto"``, ``"ray://host:10001"``,
+    ``"host:6379"``), or start a local instance with ``jobs`` CPUs when it is None.
+    Connecting again is a no-op; returns the ``ray`` module."""
+    ray = import_ray()
+    if ray.is_initialized():
+        return ray
+    kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
+    if address is None and not os.environ.get("RAY_ADDRESS"):
+        kwargs.update(num_cpus=jobs, include_dashboard=False)
+    try:
+        ray.init(address=address, **kwargs)
+    except (ConnectionError, RuntimeError, ValueError) as err:
+        where = address or "a local Ray instance"
+        raise TaskError(f"cannot connect to Ray at {where}: {_one_line(err)}") from None
+    return ray
+
+
+def ray_cpus(address: str | None = None) -> int:
+    """CPUs of the Ray cluster at ``address`` (connecting to it): a default for ``--jobs``."""
+    ray = connect_ray(address)
+    return max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+
+def _run_ray(tasks: list[Task], jobs: int, progress: bool, address: str | None) -> None:
+    ray = import_ray()
+    if not tasks:
+        return
+    started_here = not ray.is_initialized()
+    connect_ray(address, jobs=max(1, jobs))
+    remote = ray.remote(num_cpus=1, max_retries=0)(train_from_json)
+    refs = {remote.remote(cfg.to_json(), str(d.resolve())): d for cfg, d in tasks}
+    pending = list(refs)
+    try:
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for ref in ready:
+                try:
+                    ray.get(ref)
+                except Exception as err:  # RayTaskError wraps the worker's exception
+                    for r in pending:
+                        ray.cancel(r)
+                    cause = getattr(err, "cause", None) or err
+                    raise TaskError(f"training {refs[ref]} failed: {_one_line(cause)}") from None
+                if progress:
+                    print(f"done: {refs[ref]}", flush=True)
+    except KeyboardInterrupt:  # Ctrl-C: each running task stops after its game, checkpointed
+        for r in pending:
+            ray.cancel(r)
+        raise
+    finally:
+        if started_here:
+            ray.shutdown()
