@@ -50,7 +50,14 @@ def tiny_encoder(tmp_path_factory):
 
 
 def test_world_list_names_every_kind():
-    assert set(WORLDS) == {"pong-ram", "pong-pixels", "boxing-pixels", "gym:<EnvId>"}
+    assert set(WORLDS) == {
+        "pong-ram",
+        "pong-pixels",
+        "boxing-pixels",
+        "gym:<EnvId>",
+        "toy-bandit",
+        "toy-track",
+    }
 
 
 @pytest.mark.parametrize(

@@ -633,38 +633,47 @@ COMMANDS = {
 }
 
 
-def main(argv: list[str] | None = None) -> int:
-    from .experiments import ExperimentError
-    from .figures import FigureError
-    from .parallel import TaskError
-    from .runs import RunError
-    from .stats import StatsError
-    from .training import TrainingDiverged
-    from .worlds.base import WorldError
+_USER_ERRORS = (
+    ("biodream.config", "ConfigError"),
+    ("biodream.runs", "RunError"),
+    ("biodream.worlds.base", "WorldError"),
+    ("biodream.training", "TrainingDiverged"),
+    ("biodream.experiments", "ExperimentError"),
+    ("biodream.figures", "FigureError"),
+    ("biodream.stats", "StatsError"),
+    ("biodream.parallel", "TaskError"),
+)
+"""Errors that end in one line and exit code 2, as (module, class). They are looked up
+only in modules already imported (one not imported cannot have raised), so that every
+command does not pay for importing matplotlib and scipy just to catch their errors."""
 
+
+def _is_user_error(err: BaseException) -> bool:
+    if isinstance(err, UserError):
+        return True
+    for module, name in _USER_ERRORS:
+        mod = sys.modules.get(module)
+        if mod is not None and isinstance(err, getattr(mod, name)):
+            return True
+    return False
+
+
+def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("PYTHONWARNINGS", "ignore")
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
-    except (
-        UserError,
-        C.ConfigError,
-        RunError,
-        WorldError,
-        TrainingDiverged,
-        ExperimentError,
-        FigureError,
-        StatsError,
-        TaskError,
-    ) as err:
-        print(f"biodream: error: {err}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print(
             "biodream: interrupted; the last checkpoint is kept (continue with --resume)",
             file=sys.stderr,
         )
         return 130
+    except Exception as err:
+        if not _is_user_error(err):
+            raise
+        print(f"biodream: error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

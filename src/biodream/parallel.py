@@ -11,15 +11,17 @@ Backends:
 - ``local``: ``jobs`` <= 1 (or one task) trains in this process, one task after the
   other; otherwise a pool of ``jobs`` worker processes (forkserver on Linux).
 - ``ray``: one Ray task per run directory (``num_cpus=1``) on the cluster at ``address``
-  (``"auto"``: the one this machine belongs to) or on a local Ray instance with ``jobs``
-  CPUs when ``address`` is None. Every node needs the same biodream installed and must
-  see the run directories at the same (absolute) path: a shared filesystem.
+  (``"auto"``: the one this machine belongs to) or on a new local Ray instance with
+  ``jobs`` CPUs when ``address`` is None. Every node needs the same biodream installed
+  and must see the run directories at the same (absolute) path: a shared filesystem. A
+  task whose node dies is retried, and resumes from the run's last checkpoint.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import socket
 import sys
 from collections.abc import Sequence
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
@@ -136,13 +138,31 @@ def connect_ray(address: str | None = None, jobs: int | None = None) -> Any:
         return ray
     kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
     if address is None and not os.environ.get("RAY_ADDRESS"):
+        # a new instance of our own, even where `ray start` runs on this machine
+        address = "local"
         kwargs.update(num_cpus=jobs, include_dashboard=False)
+    elif address:
+        _probe(address)
     try:
         ray.init(address=address, **kwargs)
     except (ConnectionError, RuntimeError, ValueError) as err:
-        where = address or "a local Ray instance"
+        where = "a local Ray instance" if address == "local" else address or "RAY_ADDRESS"
         raise TaskError(f"cannot connect to Ray at {where}: {_one_line(err)}") from None
     return ray
+
+
+def _probe(address: str, timeout: float = 5.0) -> None:
+    """Fail fast (Ray itself retries for minutes) when ``host:port`` does not answer."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return  # "auto", "local" or a form Ray parses itself
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as err:
+        raise TaskError(
+            f"cannot reach the Ray cluster at {address} ({_one_line(err)}); "
+            "is `ray start --head` running there?"
+        ) from None
 
 
 def ray_cpus(address: str | None = None) -> int:
@@ -157,7 +177,9 @@ def _run_ray(tasks: list[Task], jobs: int, progress: bool, address: str | None) 
         return
     started_here = not ray.is_initialized()
     connect_ray(address, jobs=max(1, jobs))
-    remote = ray.remote(num_cpus=1, max_retries=0)(train_from_json)
+    # a task whose worker or node dies is run again, and resumes from its checkpoint;
+    # an exception raised by the training itself is not retried
+    remote = ray.remote(num_cpus=1, max_retries=2)(train_from_json)
     refs = {remote.remote(cfg.to_json(), str(d.resolve())): d for cfg, d in tasks}
     pending = list(refs)
     try:
@@ -173,7 +195,7 @@ def _run_ray(tasks: list[Task], jobs: int, progress: bool, address: str | None) 
                     raise TaskError(f"training {refs[ref]} failed: {_one_line(cause)}") from None
                 if progress:
                     print(f"done: {refs[ref]}", flush=True)
-    except KeyboardInterrupt:  # Ctrl-C: each running task stops after its game, checkpointed
+    except KeyboardInterrupt:  # Ctrl-C: cancel them all; each resumes from its checkpoint
         for r in pending:
             ray.cancel(r)
         raise

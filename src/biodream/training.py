@@ -223,9 +223,10 @@ def train(cfg: Config, out_dir: Path, progress: bool = True, resume: bool = Fals
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(reward=f"{np.mean(recent):+.2f}")
-            if (game + 1) % cfg.checkpoint_every == 0 or game + 1 == cfg.games or stop["now"]:
+            stopping = stop["now"]  # read once: a Ctrl-C from here on stops after the next game
+            if (game + 1) % cfg.checkpoint_every == 0 or game + 1 == cfg.games or stopping:
                 save_checkpoint(run, sys, game + 1)
-            if stop["now"]:
+            if stopping:
                 raise KeyboardInterrupt
         save_weights(run, sys)
         run.mark_done()

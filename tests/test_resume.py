@@ -1,0 +1,328 @@
+"""Runs that survive: kill -9 at any moment, Ctrl-C, damaged checkpoints, NaN weights,
+and bad input that ends in one line and exit code 2 without touching what is on disk.
+
+A run killed and resumed (any number of times) must write exactly the metrics.csv and
+weights.safetensors of a run never interrupted: byte for byte, no row missing or twice.
+The kills and Ctrl-C are real signals to the ``biodream`` console script; the rest (the
+uninterrupted runs, the last resume) calls ``biodream.cli.main`` in this process, which is
+what the script runs, to save interpreter start-ups.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from biodream import cli
+from biodream.config import resolve
+from biodream.runs import RunDir, read_config
+from biodream.training import (
+    STATE_TENSORS,
+    build_system,
+    load_checkpoint,
+    play_game,
+    save_checkpoint,
+    train,
+)
+from biodream.worlds import WORLDS
+
+_SCRIPT = Path(sys.executable).with_name("biodream")
+BIODREAM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "biodream.cli"]
+ENV = dict(os.environ, PYTHONWARNINGS="ignore")
+B = 2
+GAMES = 12
+RUN = ["--preset", "debug", "--games", str(GAMES), "-B", str(B), "--checkpoint-every", "3"]
+RUN += ["--no-progress"]
+
+VARIANTS = {
+    "pong": ["--world", "pong-ram"],
+    "pong-dream-plan": ["--world", "pong-ram", "--dreams", "1", "--plan", "1"],
+    "toy": ["--world", "toy-bandit"],
+}
+"""Conditions killed and resumed: (dreams on by default in the debug preset)."""
+
+
+def _start(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [*BIODREAM, "train", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
+
+
+def _rows(run_dir: Path) -> int:
+    """Complete data rows of metrics.csv now (-1: none yet)."""
+    try:
+        text = (run_dir / "metrics.csv").read_text()
+    except FileNotFoundError:
+        return -1
+    return max(0, text.count("\n") - 1)
+
+
+def _games_done(run_dir: Path) -> int:
+    path = run_dir / "checkpoint" / "state.json"
+    return json.loads(path.read_text())["games_done"] if path.exists() else 0
+
+
+def _wait_for(p: subprocess.Popen, ready, timeout: float = 120.0) -> None:
+    t0 = time.monotonic()
+    while p.poll() is None and not ready():
+        assert time.monotonic() - t0 < timeout, "the run did not get there in time"
+        time.sleep(0.003)
+
+
+def _files(run_dir: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(run_dir)): p.read_bytes() for p in run_dir.rglob("*") if p.is_file()}
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _keep_torch_threads():
+    """``cli.main`` sets one torch thread (as the script does); give the others back."""
+    n = torch.get_num_threads()
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="module")
+def baselines(tmp_path_factory):
+    """Every variant run once without interruption, by ``biodream train`` in this process
+    (the same code and one torch thread, as in the script: the same numbers)."""
+    root = tmp_path_factory.mktemp("baseline")
+    for k, v in VARIANTS.items():
+        assert cli.main(["train", *RUN, *v, "--out", str(root / k)]) == 0, k
+    return {k: root / k for k in VARIANTS}
+
+
+def one_line_error(code: int, capsys) -> str:
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+# --------------------------------------------------------------------------- kill -9
+
+
+@pytest.mark.parametrize(
+    "variant,kills",
+    [
+        # 0: right after start (config.json written, no game yet); then after 2 games
+        # (no checkpoint yet), 5 games (checkpoint 3), 8 games (checkpoint 6)
+        ("pong", [0, 2, 5, 8]),
+        ("pong-dream-plan", [5]),
+        ("toy", [5]),
+    ],
+)
+def test_killed_and_resumed_run_equals_the_uninterrupted_one(tmp_path, baselines, variant, kills):
+    if variant == "toy" and "toy-bandit" not in WORLDS:
+        pytest.skip("toy-bandit is not registered in biodream.worlds")
+    d = tmp_path / "run"
+    seen = []
+    for k, games in enumerate(kills):
+        args = [*RUN, *VARIANTS[variant], "--out", str(d)] if k == 0 else ["--resume", str(d)]
+        p = _start(*args, "--no-progress")
+        at_launch = _rows(d)
+        # at least one new game after the restart (the resumed run first drops the rows
+        # past its checkpoint, then writes them again)
+        need = max(games * B, at_launch + B if games else 0)
+        if games == 0:
+            _wait_for(p, lambda: (d / "config.json").exists())
+        else:
+            _wait_for(p, lambda n=need: _rows(d) >= n)
+        p.send_signal(signal.SIGKILL)
+        p.communicate()
+        assert p.returncode == -signal.SIGKILL, f"run ended before the kill at {games} games"
+        seen.append((_rows(d) // B, _games_done(d)))
+    assert cli.main(["train", "--resume", str(d), "--no-progress"]) == 0  # to the end, here
+    assert (d / "DONE").exists()
+    base = baselines[variant]
+    assert (d / "metrics.csv").read_bytes() == (base / "metrics.csv").read_bytes(), seen
+    assert (d / "weights.safetensors").read_bytes() == (base / "weights.safetensors").read_bytes()
+    assert not list(d.rglob("*.tmp"))
+
+
+# --------------------------------------------------------------------------- Ctrl-C
+
+
+def test_ctrl_c_stops_after_the_game_with_a_checkpoint_and_resumes(tmp_path, baselines):
+    d = tmp_path / "run"
+    p = _start(*RUN, *VARIANTS["pong"], "--out", str(d))
+    _wait_for(p, lambda: _rows(d) >= 2 * B)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    lines = [ln for ln in err.splitlines() if "interrupted" in ln]
+    assert len(lines) == 1 and "--resume" in lines[0] and "Traceback" not in err, err
+    done = _games_done(d)
+    assert 2 <= done < GAMES  # stopped after the game it was playing, not at the end
+    assert _rows(d) == done * B  # the checkpoint covers every row written
+    assert not (d / "DONE").exists()
+    assert cli.main(["train", "--resume", str(d), "--no-progress"]) == 0
+    base = baselines["pong"]
+    assert (d / "metrics.csv").read_bytes() == (base / "metrics.csv").read_bytes()
+    assert (d / "weights.safetensors").read_bytes() == (base / "weights.safetensors").read_bytes()
+
+
+# --------------------------------------------------------------------------- checkpoints
+
+
+@pytest.fixture
+def unfinished(tmp_path, baselines):
+    """A copy of the plain Pong baseline as if it had stopped at its last checkpoint."""
+    d = tmp_path / "run"
+    shutil.copytree(baselines["pong"], d)
+    (d / "DONE").unlink()
+    (d / "weights.safetensors").unlink()
+    return d
+
+
+def _truncate(b: bytes) -> bytes:
+    return b[: len(b) // 2]
+
+
+def _flip_data(b: bytes) -> bytes:  # one bit in the tensor data, the header intact
+    i = len(b) - 100
+    return b[:i] + bytes([b[i] ^ 1]) + b[i + 1 :]
+
+
+def _bad_header(b: bytes) -> bytes:
+    return b"\xff" * 8 + b[8:]
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [_truncate, _flip_data, _bad_header, lambda b: b""],
+    ids=["truncated", "one-bit-flipped", "bad-header", "empty"],
+)
+def test_damaged_checkpoint_is_one_line_and_touches_nothing(unfinished, capsys, damage):
+    state = unfinished / "checkpoint" / "state.safetensors"
+    state.write_bytes(damage(state.read_bytes()))
+    before = _files(unfinished)
+    line = one_line_error(cli.main(["train", "--resume", str(unfinished), "--no-progress"]), capsys)
+    assert "state.safetensors" in line and "checkpoint" in line
+    assert _files(unfinished) == before
+
+
+def _weights(sys_) -> dict[str, torch.Tensor]:
+    return {
+        f"{m}.{n}": getattr(getattr(sys_, m), n).clone()
+        for m, names in STATE_TENSORS.items()
+        for n in names
+    }
+
+
+def test_kill_during_a_checkpoint_write_leaves_the_previous_one(tmp_path, monkeypatch):
+    cfg = resolve("debug", world="pong-ram", realizations=B, games=4)
+    run = RunDir.create(tmp_path / "run", cfg)
+    sys_ = build_system(cfg)
+    play_game(sys_, 0)
+    save_checkpoint(run, sys_, 1)
+    good = _weights(sys_)
+    play_game(sys_, 1)  # the weights move on
+    assert any(not torch.equal(good[k], v) for k, v in _weights(sys_).items())
+
+    def crash(src, dst):  # the process dies between writing the temp file and renaming it
+        raise OSError("killed")
+
+    with monkeypatch.context() as m:
+        m.setattr(os, "replace", crash)
+        with pytest.raises(OSError, match="killed"):
+            save_checkpoint(run, sys_, 2)
+    assert (run.checkpoint / "state.safetensors.tmp").exists()  # the stray temp file
+    fresh = build_system(cfg)
+    assert load_checkpoint(run, fresh) == 1
+    for k, v in _weights(fresh).items():
+        assert torch.equal(v, good[k]), k
+    # the stray temp file does not stop the run from resuming to the end
+    train(cfg, run.path, progress=False, resume=True)
+    assert run.done and not list(run.path.rglob("*.tmp"))
+
+
+# --------------------------------------------------------------------------- NaN
+
+
+def test_diverging_run_stops_with_one_line_and_keeps_its_good_checkpoint(tmp_path, capsys):
+    d = tmp_path / "run"
+    args = ["train", "--preset", "debug", "--games", "8", "-B", str(B), "--start-learn", "3"]
+    args += ["--checkpoint-every", "2", "--set", "agent.lr_W=1e38", "--no-progress"]
+    line = one_line_error(cli.main([*args, "--out", str(d)]), capsys)
+    assert "NaN" in line and "checkpoint" in line
+    # the agent starts learning at game 3 and its W overflows there: games 0-2 are kept
+    assert _games_done(d) == 2 and _rows(d) == 3 * B
+    assert not (d / "DONE").exists() and not (d / "weights.safetensors").exists()
+    cfg = read_config(d)
+    sys_ = build_system(cfg)
+    assert load_checkpoint(RunDir(d, cfg), sys_) == 2
+    assert bool(torch.isfinite(sys_.agent.W).all())
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def test_resume_of_a_directory_that_holds_no_run(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    line = one_line_error(cli.main(["train", "--resume", str(tmp_path / "empty")]), capsys)
+    assert "not a run directory" in line
+    line = one_line_error(cli.main(["train", "--resume", str(tmp_path / "missing")]), capsys)
+    assert "not a run directory" in line
+
+
+@pytest.mark.parametrize("text", ["{not json", '{"agent": {"N": -1}}', "[1, 2]", ""])
+def test_resume_with_a_broken_config_json(tmp_path, capsys, text):
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "config.json").write_text(text)
+    line = one_line_error(cli.main(["train", "--resume", str(d)]), capsys)
+    assert "config.json" in line
+    assert (d / "config.json").read_text() == text and len(list(d.iterdir())) == 1
+
+
+def test_resume_with_damaged_metrics(unfinished, capsys):
+    """Rows the checkpoint covers are missing: refuse rather than write a gap."""
+    path = unfinished / "metrics.csv"
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(lines[:1] + lines[3:]))  # game 0 gone
+    before = _files(unfinished)
+    line = one_line_error(cli.main(["train", "--resume", str(unfinished)]), capsys)
+    assert "metrics.csv" in line and _files(unfinished) == before
+
+
+def test_resume_refuses_new_condition_options(unfinished, capsys):
+    line = one_line_error(cli.main(["train", "--resume", str(unfinished), "--games", "20"]), capsys)
+    assert "--resume" in line and "games" in line
+
+
+def test_unknown_panel(tmp_path, capsys):
+    line = one_line_error(cli.main(["reproduce", "fig9z", "--out", str(tmp_path / "x")]), capsys)
+    assert "unknown panel" in line and "fig2c" in line
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--world", "boxing-pixels", "--set", "world_options.encoder=/nonexistent"], "encoder"),
+        (["--set", "world_options.bogus=1"], "bogus"),
+        (["--set", "model.lr_W=inf"], "model.lr_W"),
+        (["--set", "model.lr_W=NaN"], "model.lr_W"),
+        (["--set", "agent.lr_R_pi=true"], "agent.lr_R_pi"),
+        (["--set", "agent.N=true"], "agent.N"),
+    ],
+)
+def test_bad_world_option_or_number_leaves_no_run_behind(tmp_path, capsys, args, needle):
+    out = tmp_path / "x"
+    code = cli.main(["train", "--preset", "debug", "--games", "1", "--out", str(out), *args])
+    assert needle in one_line_error(code, capsys)
+    assert not out.exists()
