@@ -156,11 +156,13 @@ def test_killed_and_resumed_run_equals_the_uninterrupted_one(tmp_path, baselines
 # --------------------------------------------------------------------------- Ctrl-C
 
 
-def test_ctrl_c_stops_after_the_game_with_a_checkpoint_and_resumes(tmp_path, baselines):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_stops_after_the_game_with_a_checkpoint_and_resumes(tmp_path, baselines, sig):
+    """Ctrl-C (SIGINT) and a scheduler's SIGTERM: stop after the game, checkpoint, exit 130."""
     d = tmp_path / "run"
     p = _start(*RUN, *VARIANTS["pong"], "--out", str(d))
     _wait_for(p, lambda: _rows(d) >= 2 * B)
-    p.send_signal(signal.SIGINT)
+    p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     lines = [ln for ln in err.splitlines() if "interrupted" in ln]

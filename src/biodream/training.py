@@ -203,16 +203,17 @@ def train(cfg: Config, out_dir: Path, progress: bool = True, resume: bool = Fals
     recent: deque[float] = deque(maxlen=50)
     stop = {"now": False}
 
-    def _interrupt(signum, frame):  # Ctrl-C: finish the game, checkpoint, stop
+    def _interrupt(signum, frame):  # Ctrl-C / SIGTERM: finish the game, checkpoint, stop
         if stop["now"]:
             raise KeyboardInterrupt
         stop["now"] = True
 
-    old = None
-    try:
-        old = signal.signal(signal.SIGINT, _interrupt)
-    except ValueError:  # not the main thread
-        pass
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[sig] = signal.signal(sig, _interrupt)
+        except ValueError:  # not the main thread
+            pass
     game = start
     try:
         for game in range(start, cfg.games):
@@ -233,8 +234,8 @@ def train(cfg: Config, out_dir: Path, progress: bool = True, resume: bool = Fals
     finally:
         if bar is not None:
             bar.close()
-        if old is not None:
-            signal.signal(signal.SIGINT, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
     return run.path
 
 
