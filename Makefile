@@ -16,8 +16,12 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)  ## create .venv with biodream and its test tools
 
-run: $(STAMP)    ## the main job: a short training on Pong from RAM with dreaming
-	$(BIN)/biodream train --world pong-ram --realizations 2 --games 300 --dreams 1 --out runs/main
+run: $(STAMP)    ## the main job: a short training on Pong from RAM with dreaming (a rerun resumes it)
+	@if [ -f runs/main/config.json ]; then \
+	  $(BIN)/biodream train --resume runs/main; \
+	else \
+	  $(BIN)/biodream train --world pong-ram --realizations 2 --games 500 --dreams 1 --out runs/main; \
+	fi
 
 test: $(STAMP)   ## the test suite
 	$(BIN)/python -m pytest
