@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib.util
 import platform
+import sys as _sys
 import time
 from pathlib import Path
 
@@ -100,6 +101,8 @@ def split(world: str, B: int, device: str, dtype: str, N: int | None = None) -> 
     eps_xi = torch.randn(B, sys.spec.dim, dtype=sys.dtype, device=sys.device) * 1e-3
     eps_r = torch.zeros(B, dtype=sys.dtype, device=sys.device)
 
+    dynamics()  # leave both modules in a state of a running game (non-zero traces)
+
     def model_learning():
         for _ in range(T):
             sys.model.learn(eps_xi, eps_r)
@@ -130,6 +133,7 @@ def split(world: str, B: int, device: str, dtype: str, N: int | None = None) -> 
     out["_T"] = T
     out["_N"] = cfg.model.N
     out["_itemsize"] = torch.empty(0, dtype=sys.dtype).element_size()
+    out["_passes"] = 6 if sys.model.fused is not None else 9
     return out
 
 
@@ -140,6 +144,7 @@ def oracle_time(world: str) -> float | None:
         return None
     spec = importlib.util.spec_from_file_location("_biodream_oracle", path)
     mod = importlib.util.module_from_spec(spec)
+    _sys.modules[spec.name] = mod  # dataclasses look their module up there
     spec.loader.exec_module(mod)
     import json
     import tempfile
@@ -212,7 +217,10 @@ def run_bench(
     for k, v in sp.items():
         if not k.startswith("_"):
             say(f"  {k:18s} {v * 1e3:8.2f} ms")
-    nbytes = 8 * sp["_N"] ** 2 * sp["_itemsize"]  # W, grad, m, v: each read and written
+    # bytes per weight the step must move: torch.optim.Adam path: grad written, then W, grad,
+    # m, v read and W, m, v written, W read again for W ŝ (9); fused pass: W, m, v read and
+    # written once (6)
+    nbytes = sp["_passes"] * sp["_N"] ** 2 * sp["_itemsize"]
     per_step = sp["model learning"] / sp["_T"]
     if bw:
         floor = nbytes / bw

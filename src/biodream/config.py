@@ -134,6 +134,11 @@ class Config(_Strict):
     agent_fast: bool = Field(
         True, description="agent aggregate as one matrix product per episode (exact re-ordering)"
     )
+    flush_denormal: bool = Field(
+        True,
+        description="CPU: treat subnormal floats (< 1e-38 in float32) as 0; the Adam moments "
+        "of silent synapses decay into them and slow every step ~1.6x",
+    )
     record: list[int] = Field(default_factory=list, description="games whose variables to record")
     checkpoint_every: int = Field(50, ge=1, description="games between checkpoints")
     agent: AgentConfig = Field(default_factory=AgentConfig)

@@ -35,6 +35,7 @@ def build_system(cfg: Config) -> System:
     """The B realizations of ``cfg``: worlds seeded from (seed, realization), networks."""
     from .phases import Streams
 
+    torch.set_flush_denormal(cfg.flush_denormal)  # process-wide; a no-op where unsupported
     streams = Streams(cfg.seed, [cfg.realization_offset + b for b in range(cfg.realizations)])
     worlds = [
         make_world(cfg.world, streams.world_seed(b), **cfg.world_options)
