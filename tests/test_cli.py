@@ -211,3 +211,15 @@ def test_encoder_train_tiny(tmp_path):
     )
     assert p.returncode == 0, p.stderr
     assert any(out.glob("*.safetensors")) and any(out.glob("*.json"))
+
+
+def test_bench_smoke(tmp_path):
+    out = tmp_path / "bench.txt"
+    p = run(
+        "bench", "--batches", "1", "--games", "1", "--large", "", "--no-oracle", "--out", str(out)
+    )
+    assert p.returncode == 0, p.stderr
+    text = out.read_text()
+    for needle in ("time per realization-game", "emulator", "model learning", "bandwidth floor"):
+        assert needle in text
+    assert "--batches" in one_line_error(run("bench", "--batches", "x"))
