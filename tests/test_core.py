@@ -214,3 +214,31 @@ def test_compiled_model_kernel_equals_torch_adam():
     assert out["torch"][1].keys() == out["compiled"][1].keys()
     for k, v in out["torch"][1].items():
         torch.testing.assert_close(v, out["compiled"][1][k].to(v.dtype), rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_every_tensor_on_the_configured_device_and_dtype(dtype):
+    """The device/dtype path a CUDA run takes: nothing may stay behind on another device."""
+    cfg = resolve(
+        "authors",
+        SMALL + ["phases.n_fut=2"],
+        world="toy-track",
+        realizations=2,
+        games=1,
+        dtype=dtype,
+        device="cpu",
+    )
+    sys = build_system(cfg)
+    awake(sys, 0)
+    dream(sys, 0, 0)
+    want = getattr(torch, dtype)
+    tensors = {f"agent.{k}": getattr(sys.agent, k) for k in ("W", "W_in", "R_pi", "pi")}
+    tensors |= {f"model.{k}": getattr(sys.model, k) for k in ("W", "W_in", "R_xi", "R_r")}
+    tensors |= {f"agent.state.{k}": v for k, v in sys.agent.state._asdict().items()}
+    tensors |= {f"model.state.{k}": v for k, v in sys.model.state._asdict().items()}
+    tensors |= {f"agent.{k}": v for k, v in sys.agent.state_tensors().items() if "step" not in k}
+    tensors |= {f"model.{k}": v for k, v in sys.model.state_tensors().items() if "step" not in k}
+    tensors |= {"xi_min": sys.xi_min, "xi_max": sys.xi_max}
+    for name, t in tensors.items():
+        assert t.device == torch.device(cfg.device), name
+        assert t.dtype == want, (name, t.dtype)
