@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from synthetic import write_done, write_metrics
 
 from biodream import experiments, stats
 from biodream.config import known_keys, resolve
@@ -21,30 +22,6 @@ from biodream.experiments import (
     condition_tasks,
     run_panel,
 )
-
-COLUMNS = (
-    "realization seed game interactions reward model_xi_error model_r_error entropy "
-    "agent_rate model_rate dream_return"
-).split()
-
-
-def write_metrics(path: Path, rewards: np.ndarray, offset: int = 0, steps: int = 100) -> None:
-    """metrics.csv for rewards (R, G); every game has ``steps`` interactions."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(COLUMNS)
-        for r, row in enumerate(rewards):
-            for g, rew in enumerate(row):
-                w.writerow([offset + r, 0, g, (g + 1) * steps, rew, 1.0, 0.1, 1.0, 0.02, 0.03, ""])
-
-
-def write_done(run_dir: Path, cfg, rewards: np.ndarray) -> None:
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.json").write_text(cfg.to_json())
-    write_metrics(run_dir / "metrics.csv", rewards, cfg.realization_offset)
-    (run_dir / "DONE").write_text("")
-
 
 # --------------------------------------------------------------------------- panels
 

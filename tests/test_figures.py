@@ -6,39 +6,16 @@ metrics.csv, records/*.npz); worlds are replaced by a small fake so no emulator 
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 import pytest
+from synthetic import write_done as write_run
 
 from biodream import figures
 from biodream.config import resolve
 from biodream.experiments import PANELS, condition_config, condition_dirs, redraw
 from biodream.worlds.base import World, WorldSpec
-
-COLUMNS = (
-    "realization seed game interactions reward model_xi_error model_r_error entropy "
-    "agent_rate model_rate dream_return"
-).split()
-
-
-def write_metrics(path: Path, rewards: np.ndarray, offset: int = 0, steps: int = 100) -> None:
-    """metrics.csv for rewards (R, G); realization indices start at ``offset``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(COLUMNS)
-        for r, row in enumerate(rewards):
-            for g, rew in enumerate(row):
-                w.writerow([offset + r, 0, g, (g + 1) * steps, rew, 1.0, 0.1, 1.0, 0.02, 0.03, ""])
-
-
-def write_run(run_dir: Path, cfg, rewards: np.ndarray) -> None:
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.json").write_text(cfg.to_json())
-    write_metrics(run_dir / "metrics.csv", rewards, cfg.realization_offset)
-    (run_dir / "DONE").write_text("")
 
 
 def learning(R: int, G: int, rate: float, seed: int = 0) -> np.ndarray:
