@@ -242,3 +242,25 @@ def test_every_tensor_on_the_configured_device_and_dtype(dtype):
     for name, t in tensors.items():
         assert t.device == torch.device(cfg.device), name
         assert t.dtype == want, (name, t.dtype)
+
+
+def test_episode_end_counts_the_last_step(tmp_path):
+    """CartPole ends early: the terminating step's reward and interaction still count."""
+    cfg = resolve(
+        "authors",
+        ["agent.N=40", "model.N=40", "phases.T_startup=0", "phases.T=200", "phases.n_dreams=0"],
+        world="gym:CartPole-v1",
+        realizations=2,
+        games=2,
+        record=[0, 1],
+    )
+    run = train(cfg, tmp_path / "cp", progress=False)
+    rows = _rows(run)
+    for g in (0, 1):
+        rec = np.load(run / "records" / f"game_{g}.npz")
+        for b in range(2):
+            row = next(r for r in rows if int(r["game"]) == g and int(r["realization"]) == b)
+            steps = int(row["steps"])
+            assert 0 < steps < 200  # the pole fell
+            # CartPole pays +1 on every step, the terminating one included
+            assert float(row["reward"]) == steps == rec["reward"][:, b].sum()

@@ -265,7 +265,7 @@ def awake(sys: System, game: int, rec=None) -> GameResult:
         m_spk += model.state.s.mean(-1) * was_alive
         n_model += was_alive.cpu().numpy()
         xi = xi_next
-        alive_t = torch.as_tensor(alive, device=dev)
+        alive_t = torch.tensor(alive, device=dev)  # a copy: `alive` changes in place
         if not alive.any():
             break
 
