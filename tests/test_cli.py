@@ -195,6 +195,15 @@ def test_reproduce_list_and_figure(tmp_path):
     assert "fig9z" in one_line_error(run("reproduce", "fig9z", "--out", str(out)))
 
 
+def test_reproduce_several_panels_shares_their_conditions(tmp_path):
+    tiny = ["--preset", "debug", "--games", "2", "-B", "2", "--no-progress"]
+    p = run("reproduce", "fig2c", "fig3c", *tiny, "--out", str(tmp_path), "--jobs", "2")
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "fig2c" / "fig2c.png").exists()
+    assert (tmp_path / "fig3c" / "fig3c.png").exists()
+    assert (tmp_path / "fig3c" / "no-planning" / "REUSED").exists()
+
+
 def test_encoder_train_tiny(tmp_path):
     out = tmp_path / "enc"
     p = run(

@@ -186,8 +186,10 @@ def test_realizations_split_into_parts(tmp_path):
     cfg = resolve("debug", realizations=5)
     tasks = condition_tasks(cfg, tmp_path, n_parts=3)
     assert [(c.realization_offset, c.realizations, d.name) for c, d in tasks] == [
-        (0, 1, "part0"), (1, 2, "part1"), (3, 2, "part3"),
-    ]  # fmt: skip
+        (0, 1, "part0"),
+        (1, 2, "part1"),
+        (3, 2, "part3"),
+    ]
     for c, d in tasks[:2]:
         write_done(d, c, np.zeros((c.realizations, 4)))
     # a rerun keeps the saved split whatever n_parts says; finished parts are skipped
@@ -377,3 +379,46 @@ def test_an_unfinished_run_on_another_device_is_not_resumed(tmp_path):
     (tmp_path / "DONE").unlink()
     with pytest.raises(ExperimentError, match="device"):
         condition_tasks(cfg.model_copy(update={"device": "cuda"}), tmp_path)
+
+
+# --------------------------------------------------------------------------- shared runs
+
+
+def test_conditions_two_panels_share_train_once(tmp_path, counting):
+    """Fig 3C's "no planning" has Fig 2C's "no dreaming" config: one training, one copy."""
+    panels = [(PANELS[n], tmp_path / n) for n in ("fig2c", "fig3c")]
+    experiments.run_panels(
+        panels, tmp_path, realizations=2, games=5, preset="debug", progress=False
+    )
+    trained = [c[2].relative_to(tmp_path).as_posix() for c in counting.calls]
+    assert sorted(trained) == ["fig2c/dreaming", "fig2c/no-dreaming", "fig3c/planning-n-fut-1"]
+    assert trained[-1] == "fig2c/no-dreaming"  # the cheapest (awake only) starts last
+    copy = tmp_path / "fig3c" / "no-planning"
+    assert (copy / "DONE").exists() and "fig2c/no-dreaming" in (copy / "REUSED").read_text()
+    src = (tmp_path / "fig2c" / "no-dreaming" / "metrics.csv").read_bytes()
+    assert (copy / "metrics.csv").read_bytes() == src
+    assert (tmp_path / "fig3c" / "fig3c.png").exists()
+
+
+def test_a_finished_sibling_panel_is_reused_not_retrained(tmp_path, counting):
+    run_panel(
+        PANELS["fig2c"], tmp_path / "fig2c", realizations=2, games=5, preset="debug", progress=False
+    )
+    run_panel(
+        PANELS["fig3d"], tmp_path / "fig3d", realizations=2, games=5, preset="debug", progress=False
+    )
+    trained = [c[2].relative_to(tmp_path).as_posix() for c in counting.calls[2:]]
+    assert sorted(trained) == [f"fig3d/planning-n-fut-{n}" for n in (1, 2, 4, 8)]
+    assert (tmp_path / "fig3d" / "dreaming" / "REUSED").exists()
+    # another config is never reused: a different seed trains everything again
+    run_panel(
+        PANELS["fig3c"],
+        tmp_path / "fig3c",
+        realizations=2,
+        games=5,
+        preset="debug",
+        progress=False,
+        extra_overrides=["seed=1"],
+    )
+    assert len(counting.calls) == 2 + 4 + 2
+    assert not (tmp_path / "fig3c" / "no-planning" / "REUSED").exists()

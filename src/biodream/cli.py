@@ -210,10 +210,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="run every condition of a paper panel and draw it",
         formatter_class=_formatter,
         description="Run a panel's protocol (skipping conditions already "
-        "complete in --out, resuming unfinished ones), then draw its figure and "
-        "statistics. `biodream list` shows the panels.",
+        "complete in --out, resuming unfinished ones, copying conditions another "
+        "panel already ran with the same config), then draw its figure and "
+        "statistics. Several panels share one pool of --jobs workers, longest "
+        "trainings first. `biodream list` shows the panels.",
     )
-    r.add_argument("panel", help="panel name, e.g. fig2c (see `biodream list`)")
+    r.add_argument(
+        "panel",
+        nargs="+",
+        help="panel name(s), e.g. fig2c, or `all` (see `biodream list`)",
+    )
     r.add_argument(
         "--realizations",
         "-B",
@@ -228,7 +234,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="games per realization (default: the panel's, 2000)",
     )
     r.add_argument(
-        "--out", default=None, help="directory of the panel's runs (default runs/<panel>)"
+        "--out",
+        default=None,
+        help="directory of the panel's runs (default runs/<panel>); "
+        "with several panels, the directory that holds one folder per panel (default runs)",
     )
     add_backend_options(r)
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -483,9 +492,10 @@ def _jobs(a: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(a: argparse.Namespace) -> int:
-    from .experiments import get_panel, run_panel
+    from .experiments import PANELS, get_panel, run_panels
 
-    panel = get_panel(a.panel)
+    names = list(PANELS) if a.panel == ["all"] else list(dict.fromkeys(a.panel))
+    panels = [get_panel(n) for n in names]
     _threads(a.threads)
     if a.device:
         _check_device(C.resolve(device=a.device))
@@ -494,11 +504,14 @@ def cmd_reproduce(a: argparse.Namespace) -> int:
         extra.append(f"seed={a.seed}")
     if a.dtype:
         extra.append(f"dtype={a.dtype}")
-    out = Path(a.out) if a.out else Path("runs") / panel.name
+    if len(panels) == 1:
+        outs = [Path(a.out) if a.out else Path("runs") / panels[0].name]
+    else:
+        outs = [Path(a.out or "runs") / p.name for p in panels]
     t0 = time.time()
-    run_panel(
-        panel,
-        out,
+    run_panels(
+        list(zip(panels, outs, strict=True)),
+        outs[0].parent,
         realizations=a.realizations,
         games=a.games,
         preset=a.preset,
@@ -509,7 +522,9 @@ def cmd_reproduce(a: argparse.Namespace) -> int:
         backend=a.backend,
         address=a.address,
     )
-    print(f"{panel.name}: done in {time.time() - t0:.0f} s; figures and stats in {out}")
+    for p, out in zip(panels, outs, strict=True):
+        print(f"{p.name}: figures and stats in {out}")
+    print(f"done in {time.time() - t0:.0f} s")
     return 0
 
 

@@ -14,8 +14,10 @@ records.
 
 from __future__ import annotations
 
+import json
 import math
 import re
+import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -387,19 +389,78 @@ def _execute(
 
 
 def plan_tasks(
-    configs: dict[str, Config], dirs: dict[str, Path], jobs: int = 1
+    configs: dict[str, Config], dirs: dict[str, Path], jobs: int = 1, n_parts: int | None = None
 ) -> tuple[list[tuple[Config, Path]], int]:
     """The trainings still needed for the conditions ``configs`` (label → config) in
     ``dirs`` (label → directory), and how many conditions are already done.
 
     With more ``jobs`` than conditions still to train, each one's realizations are split
-    into ``part<k>/`` runs so that every job has work (see :func:`condition_tasks`).
+    into ``part<k>/`` runs so that every job has work (see :func:`condition_tasks`);
+    ``n_parts`` fixes the split instead.
     """
-    # Ask each condition once with one part to learn which still need work.
-    pending = [label for label in configs if condition_tasks(configs[label], dirs[label])]
-    n_parts = math.ceil(jobs / len(pending)) if pending else 1
+    pending = pending_conditions(configs, dirs)
+    if n_parts is None:
+        n_parts = math.ceil(jobs / len(pending)) if pending else 1
     tasks = [t for label in pending for t in condition_tasks(configs[label], dirs[label], n_parts)]
     return tasks, len(configs) - len(pending)
+
+
+def pending_conditions(configs: dict[str, Config], dirs: dict[str, Path]) -> list[str]:
+    """Labels of the conditions that still need training."""
+    return [label for label in configs if condition_tasks(configs[label], dirs[label])]
+
+
+# --------------------------------------------------------------------------- shared runs
+
+
+def _key(cfg: Config) -> str:
+    """What a run computes, as text: two configs with the same key give the same numbers."""
+    flat = _flat(cfg.model_dump(mode="json"))
+    return json.dumps({k: v for k, v in flat.items() if k not in _IGNORED}, sort_keys=True)
+
+
+def _finished_runs(root: Path) -> dict[str, Path]:
+    """Key → directory of every finished single-directory run in ``root/<panel>/<cond>/``
+    (``<panel>`` a name of :data:`PANELS`)."""
+    found: dict[str, Path] = {}
+    dones = sorted(d for name in PANELS for d in (Path(root) / name).glob("*/DONE"))
+    for done in dones:
+        try:
+            found.setdefault(_key(load_config(str(done.parent / "config.json"))), done.parent)
+        except (OSError, ValueError):
+            continue  # not a run this version can read: never reused
+    return found
+
+
+def copy_run(src: Path, dst: Path) -> None:
+    """Copy the finished run ``src`` into ``dst`` (an empty or unfinished run of the same
+    config) and note where it came from in ``dst/REUSED``."""
+    shutil.copytree(src, dst, dirs_exist_ok=True)
+    (Path(dst) / "REUSED").write_text(f"copied from {Path(src).resolve()}\n")
+
+
+def _reuse(
+    configs: dict[str, Config], dirs: dict[str, Path], finished: dict[str, Path], progress: bool
+) -> None:
+    """Fill each condition directory that holds no finished run with a copy of an identical
+    finished run of another panel (Fig 3C's "no planning" is Fig 2C's "no dreaming")."""
+    for label, cfg in configs.items():
+        d, src = dirs[label], finished.get(_key(cfg))
+        if src is None or src.resolve() == d.resolve() or (d / "DONE").exists():
+            continue
+        if any(d.glob("part*/config.json")):
+            continue  # a split run in progress: keep its layout
+        if (d / "config.json").exists():
+            _check_same(d, cfg, done=False)
+        copy_run(src, d)
+        if progress:
+            print(f"{label}: same config as {src}, copied (not trained again)", flush=True)
+
+
+def _cost(cfg: Config) -> float:
+    """Rough relative cost of a training, to start the longest first."""
+    ph = cfg.phases
+    return cfg.games * cfg.realizations * (1 + 0.2 * ph.n_dreams + (0.2 if ph.n_fut else 0))
 
 
 def run_panel(
@@ -418,27 +479,92 @@ def run_panel(
     """Train every condition of ``panel`` under ``out``, then draw it and write its stats.
 
     Each condition runs in ``out/<slug(label)>/``, skipped when already done with the same
-    config.  With ``jobs`` > 1, conditions run in parallel processes (one torch thread
-    each) and, when there are more jobs than conditions, a condition's realizations are
-    split into ``part<k>/`` runs (``realization_offset`` = k: same numbers as one run).
-    ``backend="ray"`` runs them as Ray tasks instead, on the cluster at ``address``
-    (see :mod:`biodream.parallel`). Returns ``out``.
+    config, and copied from a sibling panel's finished run with the same config (e.g.
+    ``runs/fig2c/no-dreaming`` for Fig 3C's "no planning").  With ``jobs`` > 1, conditions
+    run in parallel processes (one torch thread each) and, when there are more jobs than
+    conditions, a condition's realizations are split into ``part<k>/`` runs
+    (``realization_offset`` = k: same numbers as one run).  ``backend="ray"`` runs them as
+    Ray tasks instead, on the cluster at ``address`` (see :mod:`biodream.parallel`).
+    Returns ``out``.
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    configs = {
-        label: condition_config(panel, label, realizations, games, preset, extra_overrides, device)
-        for label in panel.conditions
-    }
-    tasks, skipped = plan_tasks(configs, condition_dirs(panel, out), jobs)
-    if progress:
-        print(
-            f"{panel.name}: {len(tasks)} training run(s), {skipped} condition(s) already done",
-            flush=True,
-        )
-    _execute(tasks, jobs, progress, backend, address)
-    redraw(panel.name, out)
+    run_panels(
+        [(panel, out)],
+        out.parent,
+        realizations=realizations,
+        games=games,
+        preset=preset,
+        extra_overrides=extra_overrides,
+        jobs=jobs,
+        device=device,
+        progress=progress,
+        backend=backend,
+        address=address,
+    )
     return out
+
+
+def run_panels(
+    panels: Sequence[tuple[Panel, Path]],
+    shared_root: Path | None,
+    realizations: int | None = None,
+    games: int | None = None,
+    preset: str = "authors",
+    extra_overrides: Sequence[str] = (),
+    jobs: int = 1,
+    device: str = "cpu",
+    progress: bool = True,
+    backend: str = "local",
+    address: str | None = None,
+) -> list[Path]:
+    """:func:`run_panel` for several panels (panel, out) in one pool of ``jobs`` workers.
+
+    A condition two panels share (the same config) trains once and is copied; finished
+    runs under ``shared_root/<panel>/<condition>/`` are reused the same way.  The longest
+    trainings start first.  Every panel is drawn at the end.  Returns the output dirs.
+    """
+    plans = []
+    finished = _finished_runs(shared_root) if shared_root is not None else {}
+    for panel, out in panels:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        configs = {
+            label: condition_config(
+                panel, label, realizations, games, preset, extra_overrides, device
+            )
+            for label in panel.conditions
+        }
+        dirs = condition_dirs(panel, out)
+        _reuse(configs, dirs, finished, progress)
+        plans.append((panel, configs, dirs))
+    n_pending = sum(len(pending_conditions(c, d)) for _, c, d in plans)
+    n_parts = math.ceil(jobs / n_pending) if n_pending else 1
+    tasks: list[tuple[Config, Path]] = []
+    copies: list[tuple[Path, Path]] = []
+    first: dict[str, Path] = {}
+    for panel, configs, dirs in plans:
+        todo, skipped = plan_tasks(configs, dirs, jobs, n_parts)
+        n_shared = 0
+        for cfg, d in todo:
+            if _key(cfg) in first:
+                copies.append((first[_key(cfg)], d))
+                n_shared += 1
+            else:
+                first[_key(cfg)] = d
+                tasks.append((cfg, d))
+        if progress:
+            shared = f", {n_shared} shared with a panel above" if n_shared else ""
+            print(
+                f"{panel.name}: {len(todo) - n_shared} training run(s){shared}, "
+                f"{skipped} condition(s) already done",
+                flush=True,
+            )
+    tasks.sort(key=lambda t: -_cost(t[0]))
+    _execute(tasks, jobs, progress, backend, address)
+    for src, dst in copies:
+        copy_run(src, dst)
+    for panel, out in panels:
+        redraw(panel.name, out)
+    return [Path(out) for _, out in panels]
 
 
 def reproduce(name: str, out: Path | None = None, **kwargs: Any) -> Path:
