@@ -216,6 +216,64 @@ def test_compiled_model_kernel_equals_torch_adam():
         torch.testing.assert_close(v, out["compiled"][1][k].to(v.dtype), rtol=1e-9, atol=1e-15)
 
 
+def test_spike_input_is_the_dense_product():
+    from biodream.neurons import spike_input
+
+    g = torch.Generator().manual_seed(0)
+    W = torch.randn(3, 50, 50, generator=g, dtype=torch.float64)
+    s = (torch.rand(3, 50, generator=g) < 0.1).double()
+    s[1] = 0  # a realization where nothing spiked
+    want = torch.bmm(W, s.unsqueeze(-1)).squeeze(-1)
+    torch.testing.assert_close(spike_input(W.transpose(1, 2).contiguous(), s), want)
+
+
+@pytest.mark.parametrize("n_fut", [0, 2])
+def test_sparse_agent_input_equals_the_dense_product(n_fut):
+    """agent.kernel=sparse (W ŝ by its recursion, a gather of the spiking neurons' columns)
+    gives the dense product's numbers over games, dreams, plans and the agent's updates."""
+    out = {}
+    for kernel in ("dense", "sparse"):
+        cfg = resolve(
+            "authors",
+            SMALL + [f"phases.n_fut={n_fut}", f"agent.kernel={kernel}", "agent.h=2.0"],
+            world="toy-track",
+            realizations=3,
+            games=3,
+            dtype="float64",
+        )
+        sys = build_system(cfg)
+        assert sys.agent.sparse == (kernel == "sparse")
+        rates = []
+        for g in range(3):
+            awake(sys, g)
+            rates.append(float(sys.agent.state.s_bar.mean()))
+            dream(sys, g, 0)
+        out[kernel] = _weights(sys)
+    assert max(rates) > 0.01  # the agent spiked: the gather had work
+    assert not torch.allclose(out["dense"]["W"], build_system(cfg).agent.W)  # and it learned
+    for k, w in out["dense"].items():
+        torch.testing.assert_close(w, out["sparse"][k], rtol=1e-10, atol=1e-12)
+
+
+def test_sparse_agent_input_notices_a_changed_W():
+    """W changed mid-episode (here by copy_, as a checkpoint load does): the next step uses
+    the dense product, not the recursion of the old W."""
+    cfg = resolve("authors", SMALL + ["agent.kernel=sparse", "agent.h=2.0"], world="toy-track",
+                  realizations=2, dtype="float64")  # fmt: skip
+    sys = build_system(cfg)
+    agent = sys.agent
+    x = torch.ones(2, agent.W_in.shape[-1], dtype=torch.float64)
+    for _ in range(5):
+        agent.step(x)
+    assert agent.state.s.sum() > 0
+    agent.W.copy_(agent.W * 0.5)
+    before = agent.state
+    agent.step(x)
+    s_hat = agent.lif.d_s * before.s_hat + (1 - agent.lif.d_s) * before.s
+    want = torch.bmm(agent.W, s_hat.unsqueeze(-1)).squeeze(-1)
+    torch.testing.assert_close(agent.state.rec, want)
+
+
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
 def test_every_tensor_on_the_configured_device_and_dtype(dtype):
     """The device/dtype path a CUDA run takes: nothing may stay behind on another device."""

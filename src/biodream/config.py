@@ -79,6 +79,12 @@ class AgentConfig(NeuronConfig):
     start_learn: int = Field(50, ge=0, description="games before the agent starts learning")
     learn_awake: bool = Field(True, description="policy gradient from real games")
     learn_dream: bool = Field(True, description="policy gradient from dreams and planning")
+    kernel: Literal["auto", "dense", "sparse"] = Field(
+        "auto",
+        description="W ŝ each step: one dense product, or sparse: d_s (last W ŝ) + (1 - d_s) "
+        "(columns of W of the neurons that spiked), the same sum re-ordered while W is fixed "
+        "within an episode; auto: sparse on CPU, dense on CUDA",
+    )
 
 
 class ModelConfig(NeuronConfig):

@@ -15,7 +15,14 @@ import numpy as np
 import torch
 
 from .config import AdamConfig, AgentConfig, ModelConfig, NeuronConfig
-from .neurons import LIFParameters, LIFState, lif_init, lif_step, pseudo_derivative
+from .neurons import (
+    LIFParameters,
+    LIFState,
+    lif_init,
+    lif_step,
+    pseudo_derivative,
+    recurrent_input,
+)
 from .plasticity import model_post
 
 # ----------------------------------------------------------------------------- helpers
@@ -276,6 +283,34 @@ class Agent(SpikingModule):
         self.R_pi = self._t(init_normal(rngs, (K, c.N), c.R_pi_std))
         self.opt = BatchedAdam({"W": (self.W, c.lr_W), "R_pi": (self.R_pi, c.lr_R_pi)}, adam)
         self.pi = torch.full((self.B, K), 1.0 / K, device=device, dtype=dtype)
+        self.sparse = c.kernel == "sparse" or (c.kernel == "auto" and device.type == "cpu")
+        self._W_T: torch.Tensor | None = None  # Wᵀ contiguous, for the sparse input
+        self._n_updates = 0
+        self._W_T_key: tuple[int, ...] = ()  # the _w_key() of the W that _W_T was made from
+        self._rec_key: tuple[int, ...] | None = None  # the _w_key() when state.rec was computed
+
+    def _w_key(self) -> tuple[int, ...]:
+        """Changes whenever W does: by :meth:`update` (the fused Adam does not bump torch's
+        version counter) or by an in-place torch op (a checkpoint's ``copy_``)."""
+        return (self.W.data_ptr(), self.W._version, self._n_updates)
+
+    def reset(self) -> LIFState:
+        self._rec_key = None  # rec = W ŝ = 0 holds for every W
+        return super().reset()
+
+    def step(
+        self, x: torch.Tensor, u: torch.Tensor | None = None, rec: torch.Tensor | None = None
+    ) -> LIFState:
+        """As :meth:`SpikingModule.step`; sparse: W ŝ by the recursion of
+        :func:`biodream.neurons.recurrent_input` while W is the one of the last step."""
+        key = self._w_key()
+        if self.sparse and rec is None and self._rec_key in (None, key):
+            if self._W_T_key != key:
+                self._W_T = self.W.transpose(1, 2).contiguous()
+                self._W_T_key = key
+            rec = recurrent_input(self.state, self._W_T, self.lif)
+        self._rec_key = key
+        return super().step(x, u, rec)
 
     def act(
         self, xi_in: torch.Tensor, u_action: torch.Tensor, u_spike: torch.Tensor | None = None
@@ -298,6 +333,7 @@ class Agent(SpikingModule):
         self._zero_diag(self.opt.grads["W"])
         self.opt.grads["R_pi"].copy_(G_out)
         self.opt.step(mask)
+        self._n_updates += 1
         if self.c.alpha_rout:
             g = G_out if mask is None else G_out * mask.view(-1, 1, 1).to(G_out.dtype)
             self.R_pi.add_(g, alpha=self.c.alpha_rout)

@@ -8,7 +8,9 @@ Pure functions over a :class:`LIFState` of (B, N) tensors. One step, in the auth
     s ← Θ(v - v_th)                                  (or Bernoulli(σ((v - v_th)/δv)))
     s̄ ← d_ro s̄ + (1 - d_ro) s                       (readout filter)
 
-with d_x = exp(-Δt/τ_x).
+with d_x = exp(-Δt/τ_x).  Since ŝ is linear in s, so is its recurrent input: while W is
+fixed, W ŝ_t = d_s W ŝ_{t-1} + (1 - d_s) W s_{t-1}, and W s is a sum over the few neurons
+that spiked (:func:`spike_input`).  The state keeps ``rec`` = W ŝ for that recursion.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ class LIFState(NamedTuple):
     s_hat: torch.Tensor
     e: torch.Tensor
     s_bar: torch.Tensor
+    rec: torch.Tensor
+    """W ŝ, the recurrent input of the last step (zero at the start)."""
 
 
 class LIFParameters(NamedTuple):
@@ -63,7 +67,9 @@ class LIFParameters(NamedTuple):
 def lif_init(B: int, N: int, p: LIFParameters, *, device=None, dtype=None) -> LIFState:
     """State at the start of an episode or dream: v = V_0, s = ŝ = s̄ = e = 0."""
     z = torch.zeros(B, N, device=device, dtype=dtype)
-    return LIFState(v=torch.full_like(z, p.V_0), s=z, s_hat=z.clone(), e=z.clone(), s_bar=z.clone())
+    return LIFState(
+        v=torch.full_like(z, p.V_0), s=z, s_hat=z.clone(), e=z.clone(), s_bar=z.clone(), rec=z
+    )
 
 
 def lif_step(
@@ -95,7 +101,21 @@ def lif_step(
     else:
         s = (v > p.v_th).to(v.dtype)
     s_bar = p.d_ro * state.s_bar + (1.0 - p.d_ro) * s
-    return LIFState(v=v, s=s, s_hat=s_hat, e=e, s_bar=s_bar)
+    return LIFState(v=v, s=s, s_hat=s_hat, e=e, s_bar=s_bar, rec=rec)
+
+
+def spike_input(W_T: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+    """W s for binary spikes s (B, N), from W_T = Wᵀ (B, N, N) contiguous: the sum of the
+    rows of W_T (columns of W) of the neurons that spiked, one gather for all B."""
+    B, N = s.shape
+    b, j = s.nonzero(as_tuple=True)
+    rows = W_T.reshape(B * N, N).index_select(0, b * N + j)
+    return torch.zeros_like(s).index_add_(0, b, rows)
+
+
+def recurrent_input(state: LIFState, W_T: torch.Tensor, p: LIFParameters) -> torch.Tensor:
+    """W ŝ of the next step from the last one, W fixed: d_s W ŝ + (1 - d_s) W s."""
+    return p.d_s * state.rec + (1.0 - p.d_s) * spike_input(W_T, state.s)
 
 
 def pseudo_derivative(v: torch.Tensor, p: LIFParameters) -> torch.Tensor:
