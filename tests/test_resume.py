@@ -171,10 +171,15 @@ def test_ctrl_c_stops_after_the_game_with_a_checkpoint_and_resumes(tmp_path, bas
     assert 2 <= done < GAMES  # stopped after the game it was playing, not at the end
     assert _rows(d) == done * B  # the checkpoint covers every row written
     assert not (d / "DONE").exists()
+    first = json.loads((d / "timing.json").read_text())
+    assert first["games"] == done and first["sessions"] == 1 and first["seconds"] > 0
     assert cli.main(["train", "--resume", str(d), "--no-progress"]) == 0
     base = baselines["pong"]
     assert (d / "metrics.csv").read_bytes() == (base / "metrics.csv").read_bytes()
     assert (d / "weights.safetensors").read_bytes() == (base / "weights.safetensors").read_bytes()
+    timing = json.loads((d / "timing.json").read_text())  # the wall time of both sessions
+    assert timing["games"] == GAMES and timing["sessions"] == 2
+    assert timing["seconds"] > first["seconds"]
 
 
 # --------------------------------------------------------------------------- checkpoints

@@ -12,6 +12,7 @@ import hashlib
 import json
 import math
 import signal
+import time
 from collections import deque
 from pathlib import Path
 
@@ -194,6 +195,7 @@ def train(cfg: Config, out_dir: Path, progress: bool = True, resume: bool = Fals
     run.write_config()
     start = load_checkpoint(run, sys) if resume else 0
     run.truncate_metrics(start)
+    clock = TrainingClock(run.path / "timing.json", resume=start > 0)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -228,6 +230,7 @@ def train(cfg: Config, out_dir: Path, progress: bool = True, resume: bool = Fals
             stopping = stop["now"]  # read once: a Ctrl-C from here on stops after the next game
             if (game + 1) % cfg.checkpoint_every == 0 or game + 1 == cfg.games or stopping:
                 save_checkpoint(run, sys, game + 1)
+                clock.write(game + 1)
             if stopping:
                 raise KeyboardInterrupt
         save_weights(run, sys)
@@ -238,6 +241,26 @@ def train(cfg: Config, out_dir: Path, progress: bool = True, resume: bool = Fals
         for sig, handler in old.items():
             signal.signal(sig, handler)
     return run.path
+
+
+class TrainingClock:
+    """``timing.json``: the wall-clock seconds spent training the games a checkpoint covers,
+    summed over the sessions of a resumed run (``{"seconds", "games", "sessions"}``)."""
+
+    def __init__(self, path: Path, resume: bool):
+        self.path, self.t0 = path, time.perf_counter()
+        self.before, self.sessions = 0.0, 1
+        if resume and path.exists():
+            try:
+                saved = json.loads(path.read_text())
+                self.before, self.sessions = float(saved["seconds"]), int(saved["sessions"]) + 1
+            except (ValueError, KeyError, TypeError):
+                pass  # for people only: a damaged file restarts the count
+
+    def write(self, games: int) -> None:
+        seconds = self.before + time.perf_counter() - self.t0
+        text = json.dumps({"seconds": round(seconds, 1), "games": games, "sessions": self.sessions})
+        atomic_write_text(self.path, text + "\n")
 
 
 def save_weights(run: RunDir, sys: System) -> None:
