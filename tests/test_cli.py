@@ -229,6 +229,7 @@ def test_bench_smoke(tmp_path):
     )
     assert p.returncode == 0, p.stderr
     text = out.read_text()
-    for needle in ("time per realization-game", "emulator", "model learning", "bandwidth floor"):
+    needles = ("time per realization-game", "emulator", "model learning", "bandwidth floor")
+    for needle in (*needles, "agent.kernel=dense"):
         assert needle in text
     assert "--batches" in one_line_error(run("bench", "--batches", "x"))

@@ -14,6 +14,7 @@ import importlib.util
 import platform
 import sys as _sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -70,9 +71,11 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def split(world: str, B: int, device: str, dtype: str, N: int | None = None) -> dict[str, float]:
+def split(
+    world: str, B: int, device: str, dtype: str, N: int | None = None, extra: Sequence[str] = ()
+) -> dict[str, float]:
     """Seconds per realization-game of each part of an awake game, timed alone."""
-    sets = ["agent.start_learn=0"] + ([f"agent.N={N}", f"model.N={N}"] if N else [])
+    sets = ["agent.start_learn=0"] + ([f"agent.N={N}", f"model.N={N}"] if N else []) + [*extra]
     cfg = resolve("authors", sets, world=world, realizations=B, device=device, dtype=dtype)
     sys = build_system(cfg)
     T = cfg.phases.T_startup + cfg.phases.T
@@ -217,6 +220,13 @@ def run_bench(
     for k, v in sp.items():
         if not k.startswith("_"):
             say(f"  {k:18s} {v * 1e3:8.2f} ms")
+    other = "dense" if device == "cpu" else "sparse"
+    alt = split(world, Bmax, device, dtype, extra=[f"agent.kernel={other}"])["network dynamics"]
+    say(
+        f"  network dynamics with agent.kernel={other} (W ŝ as "
+        f"{'one product' if other == 'dense' else 'a gather of spiking columns'}): "
+        f"{alt * 1e3:.2f} ms"
+    )
     # bytes per weight the step must move: torch.optim.Adam path: grad written, then W, grad,
     # m, v read and W, m, v written, W read again for W ŝ (9); fused pass: W, m, v read and
     # written once (6)

@@ -83,7 +83,7 @@ class AgentConfig(NeuronConfig):
         "auto",
         description="W ŝ each step: one dense product, or sparse: d_s (last W ŝ) + (1 - d_s) "
         "(columns of W of the neurons that spiked), the same sum re-ordered while W is fixed "
-        "within an episode; auto: sparse on CPU, dense on CUDA",
+        "within an episode; auto: sparse on CPU when N >= 256, else dense",
     )
 
 

@@ -283,7 +283,8 @@ class Agent(SpikingModule):
         self.R_pi = self._t(init_normal(rngs, (K, c.N), c.R_pi_std))
         self.opt = BatchedAdam({"W": (self.W, c.lr_W), "R_pi": (self.R_pi, c.lr_R_pi)}, adam)
         self.pi = torch.full((self.B, K), 1.0 / K, device=device, dtype=dtype)
-        self.sparse = c.kernel == "sparse" or (c.kernel == "auto" and device.type == "cpu")
+        auto = c.kernel == "auto" and device.type == "cpu" and c.N >= 256
+        self.sparse = c.kernel == "sparse" or auto
         self._W_T: torch.Tensor | None = None  # Wᵀ contiguous, for the sparse input
         self._n_updates = 0
         self._W_T_key: tuple[int, ...] = ()  # the _w_key() of the W that _W_T was made from
