@@ -178,7 +178,7 @@ def test_ctrl_c_stops_after_the_game_with_a_checkpoint_and_resumes(tmp_path, bas
     assert (d / "metrics.csv").read_bytes() == (base / "metrics.csv").read_bytes()
     assert (d / "weights.safetensors").read_bytes() == (base / "weights.safetensors").read_bytes()
     timing = json.loads((d / "timing.json").read_text())  # the wall time of both sessions
-    assert timing["games"] == GAMES and timing["sessions"] == 2
+    assert timing["games"] == GAMES and timing["sessions"] == 2 and timing["from_game"] == 0
     assert timing["seconds"] > first["seconds"]
 
 

@@ -195,7 +195,7 @@ def train(cfg: Config, out_dir: Path, progress: bool = True, resume: bool = Fals
     run.write_config()
     start = load_checkpoint(run, sys) if resume else 0
     run.truncate_metrics(start)
-    clock = TrainingClock(run.path / "timing.json", resume=start > 0)
+    clock = TrainingClock(run.path / "timing.json", start)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -244,22 +244,25 @@ def train(cfg: Config, out_dir: Path, progress: bool = True, resume: bool = Fals
 
 
 class TrainingClock:
-    """``timing.json``: the wall-clock seconds spent training the games a checkpoint covers,
-    summed over the sessions of a resumed run (``{"seconds", "games", "sessions"}``)."""
+    """``timing.json``: the wall-clock seconds spent training games ``from_game`` to
+    ``games`` (the last checkpoint), summed over the sessions of a resumed run.
+    ``from_game`` is 0 unless the run began before this file existed."""
 
-    def __init__(self, path: Path, resume: bool):
+    def __init__(self, path: Path, start: int):
         self.path, self.t0 = path, time.perf_counter()
-        self.before, self.sessions = 0.0, 1
-        if resume and path.exists():
+        self.before, self.sessions, self.from_game = 0.0, 1, start
+        if start > 0 and path.exists():
             try:
                 saved = json.loads(path.read_text())
                 self.before, self.sessions = float(saved["seconds"]), int(saved["sessions"]) + 1
+                self.from_game = int(saved.get("from_game", 0))
             except (ValueError, KeyError, TypeError):
-                pass  # for people only: a damaged file restarts the count
+                pass  # for people only: a damaged file restarts the count from ``start``
 
     def write(self, games: int) -> None:
         seconds = self.before + time.perf_counter() - self.t0
-        text = json.dumps({"seconds": round(seconds, 1), "games": games, "sessions": self.sessions})
+        saved = {"seconds": round(seconds, 1), "games": games, "from_game": self.from_game}
+        text = json.dumps({**saved, "sessions": self.sessions})
         atomic_write_text(self.path, text + "\n")
 
 
