@@ -202,6 +202,10 @@ def test_reproduce_several_panels_shares_their_conditions(tmp_path):
     assert (tmp_path / "fig2c" / "fig2c.png").exists()
     assert (tmp_path / "fig3c" / "fig3c.png").exists()
     assert (tmp_path / "fig3c" / "no-planning" / "REUSED").exists()
+    p = run("reproduce", "fig3d", *tiny, "--out", str(tmp_path / "d"), "--only", "planning-n-fut-2")
+    assert p.returncode == 0, p.stderr
+    assert sorted(x.name for x in (tmp_path / "d").iterdir() if x.is_dir()) == ["planning-n-fut-2"]
+    assert "no condition 'x'" in one_line_error(run("reproduce", "fig3d", "--skip", "x"))
 
 
 def test_encoder_train_tiny(tmp_path):

@@ -422,3 +422,14 @@ def test_a_finished_sibling_panel_is_reused_not_retrained(tmp_path, counting):
     )
     assert len(counting.calls) == 2 + 4 + 2
     assert not (tmp_path / "fig3c" / "no-planning" / "REUSED").exists()
+
+
+def test_select_conditions_by_label_or_slug():
+    fig2d, fig3d = PANELS["fig2d"], PANELS["fig3d"]
+    out = experiments.select_conditions([fig2d, fig3d], skip=["planning-n-fut-8"])
+    assert [p.name for p in out] == ["fig2d", "fig3d"] and out[0] is fig2d
+    assert "planning n_fut=8" not in out[1].conditions and len(out[1].conditions) == 4
+    out = experiments.select_conditions([fig2d, fig3d], only=["planning n_fut=2"])
+    assert [(p.name, list(p.conditions)) for p in out] == [("fig3d", ["planning n_fut=2"])]
+    with pytest.raises(ExperimentError, match=r"no condition 'nope'.*planning-n-fut-2"):
+        experiments.select_conditions([fig3d], only=["nope"])

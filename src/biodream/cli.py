@@ -39,6 +39,10 @@ def _formatter(prog):
     return _HelpFormatter(prog, max_help_position=32, width=100)
 
 
+def _names(text: str) -> list[str]:
+    return [x.strip() for x in text.split(",") if x.strip()]
+
+
 def _records(text: str) -> list[int]:
     try:
         games = [int(x) for x in text.split(",") if x.strip()]
@@ -249,6 +253,16 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="directory of the panel's runs (default runs/<panel>); "
         "with several panels, the directory that holds one folder per panel (default runs)",
+    )
+    r.add_argument(
+        "--only",
+        type=_names,
+        default=[],
+        metavar="COND[,COND]",
+        help="run only these conditions (labels or directory names, e.g. planning-n-fut-2)",
+    )
+    r.add_argument(
+        "--skip", type=_names, default=[], metavar="COND[,COND]", help="do not run these conditions"
     )
     add_backend_options(r)
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -503,10 +517,12 @@ def _jobs(a: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(a: argparse.Namespace) -> int:
-    from .experiments import PANELS, get_panel, run_panels
+    from .experiments import PANELS, ExperimentError, get_panel, run_panels, select_conditions
 
     names = list(PANELS) if a.panel == ["all"] else list(dict.fromkeys(a.panel))
-    panels = [get_panel(n) for n in names]
+    panels = select_conditions([get_panel(n) for n in names], a.only, a.skip)
+    if not panels:
+        raise ExperimentError("--only/--skip left no condition to run")
     _threads(a.threads)
     if a.device:
         _check_device(C.resolve(device=a.device))

@@ -19,7 +19,7 @@ import math
 import re
 import shutil
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -229,6 +229,30 @@ def get_panel(name: str) -> Panel:
         raise ExperimentError(
             f"unknown panel {name!r} (valid: {', '.join(PANELS)}; see `biodream list`)"
         ) from None
+
+
+def select_conditions(
+    panels: Sequence[Panel], only: Sequence[str] = (), skip: Sequence[str] = ()
+) -> list[Panel]:
+    """``panels`` with only the conditions named in ``only`` (all if empty) and none of
+    ``skip`` (labels or their slugs); a panel left without conditions is dropped. A name
+    that matches no condition of any panel raises :class:`ExperimentError`."""
+    known = {n for p in panels for label in p.conditions for n in (label, slug(label))}
+    unknown = [n for n in [*only, *skip] if n not in known]
+    if unknown:
+        valid = ", ".join(dict.fromkeys(slug(lb) for p in panels for lb in p.conditions))
+        raise ExperimentError(f"no condition {unknown[0]!r} in these panels (valid: {valid})")
+
+    def keep(label: str) -> bool:
+        names = {label, slug(label)}
+        return (not only or bool(names & set(only))) and not names & set(skip)
+
+    out = []
+    for p in panels:
+        conditions = {k: v for k, v in p.conditions.items() if keep(k)}
+        if conditions:
+            out.append(p if conditions == p.conditions else replace(p, conditions=conditions))
+    return out
 
 
 def slug(label: str) -> str:
