@@ -195,6 +195,13 @@ def test_reproduce_list_and_figure(tmp_path):
     assert "fig9z" in one_line_error(run("reproduce", "fig9z", "--out", str(out)))
 
 
+def test_help_shows_defaults_once_and_a_zero_default():
+    text = run("reproduce", "--help").stdout
+    assert "(default: None)" not in text and "(default: False)" not in text
+    assert "(default: the panel's, 10)" in text and "(default: authors)" in text
+    assert "which realization (default: 0)" in run("dream", "--help").stdout
+
+
 def test_reproduce_several_panels_shares_their_conditions(tmp_path):
     tiny = ["--preset", "debug", "--games", "2", "-B", "2", "--no-progress"]
     p = run("reproduce", "fig2c", "fig3c", *tiny, "--out", str(tmp_path), "--jobs", "2")

@@ -30,7 +30,8 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
     def _get_help_string(self, action):
         text = action.help or ""
-        if "default" in text or action.default in (None, False, [], argparse.SUPPRESS):
+        nothing = action.default is None or action.default is False or action.default == []
+        if "default" in text or nothing or action.default == argparse.SUPPRESS:
             return text
         return super()._get_help_string(action)
 

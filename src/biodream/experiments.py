@@ -487,19 +487,7 @@ def _cost(cfg: Config) -> float:
     return cfg.games * cfg.realizations * (1 + 0.2 * ph.n_dreams + (0.2 if ph.n_fut else 0))
 
 
-def run_panel(
-    panel: Panel,
-    out: Path,
-    realizations: int | None = None,
-    games: int | None = None,
-    preset: str = "authors",
-    extra_overrides: Sequence[str] = (),
-    jobs: int = 1,
-    device: str = "cpu",
-    progress: bool = True,
-    backend: str = "local",
-    address: str | None = None,
-) -> Path:
+def run_panel(panel: Panel, out: Path, **options: Any) -> Path:
     """Train every condition of ``panel`` under ``out``, then draw it and write its stats.
 
     Each condition runs in ``out/<slug(label)>/``, skipped when already done with the same
@@ -509,22 +497,10 @@ def run_panel(
     conditions, a condition's realizations are split into ``part<k>/`` runs
     (``realization_offset`` = k: same numbers as one run).  ``backend="ray"`` runs them as
     Ray tasks instead, on the cluster at ``address`` (see :mod:`biodream.parallel`).
-    Returns ``out``.
+    ``options`` are those of :func:`run_panels`.  Returns ``out``.
     """
     out = Path(out)
-    run_panels(
-        [(panel, out)],
-        out.parent,
-        realizations=realizations,
-        games=games,
-        preset=preset,
-        extra_overrides=extra_overrides,
-        jobs=jobs,
-        device=device,
-        progress=progress,
-        backend=backend,
-        address=address,
-    )
+    run_panels([(panel, out)], out.parent, **options)
     return out
 
 
