@@ -227,30 +227,32 @@ def test_spike_input_is_the_dense_product():
     torch.testing.assert_close(spike_input(W.transpose(1, 2).contiguous(), s), want)
 
 
-@pytest.mark.parametrize("n_fut", [0, 2])
-def test_sparse_agent_input_equals_the_dense_product(n_fut):
-    """agent.kernel=sparse (W ŝ by its recursion, a gather of the spiking neurons' columns)
-    gives the dense product's numbers over games, dreams, plans and the agent's updates."""
+@pytest.mark.parametrize("module, n_fut", [("agent", 0), ("agent", 2), ("model", 0), ("model", 4)])
+def test_sparse_input_equals_the_dense_product(module, n_fut):
+    """agent.kernel=sparse / model.rec_kernel=sparse (W ŝ by its recursion, a gather of the
+    spiking neurons' columns) gives the dense product's numbers over games, dreams, plans,
+    learning steps and, for the model, frozen steps (Fig 2E) where no learning pass gives W ŝ."""
+    key = "agent.kernel" if module == "agent" else "model.rec_kernel"
     out = {}
     for kernel in ("dense", "sparse"):
-        cfg = resolve(
-            "authors",
-            SMALL + [f"phases.n_fut={n_fut}", f"agent.kernel={kernel}", "agent.h=2.0"],
-            world="toy-track",
-            realizations=3,
-            games=3,
-            dtype="float64",
-        )
+        sets = [f"phases.n_fut={n_fut}", f"{key}={kernel}", f"{module}.h=2.0"]
+        if module == "model":
+            sets.append("model.freeze_after=20")
+        cfg = resolve("authors", SMALL + sets, world="toy-track", realizations=3, games=3,
+                      dtype="float64")  # fmt: skip
         sys = build_system(cfg)
-        assert sys.agent.sparse == (kernel == "sparse")
+        net = getattr(sys, module)
+        assert net.sparse == (kernel == "sparse")
         rates = []
         for g in range(3):
             awake(sys, g)
-            rates.append(float(sys.agent.state.s_bar.mean()))
+            rates.append(float(net.state.s_bar.mean()))
             dream(sys, g, 0)
+        assert (net._W_T is not None) == (kernel == "sparse")  # the recursion ran
         out[kernel] = _weights(sys)
-    assert max(rates) > 0.01  # the agent spiked: the gather had work
-    assert not torch.allclose(out["dense"]["W"], build_system(cfg).agent.W)  # and it learned
+    assert max(rates) > 0.01  # the module spiked: the gather had work
+    name = "W" if module == "agent" else "MW"
+    assert not torch.allclose(out["dense"][name], getattr(build_system(cfg), module).W)  # learned
     for k, w in out["dense"].items():
         torch.testing.assert_close(w, out["sparse"][k], rtol=1e-10, atol=1e-12)
 

@@ -106,6 +106,12 @@ class ModelConfig(NeuronConfig):
         "rank-1 gradient, Adam and the next W ŝ (same maths); auto: compiled when N >= 256 "
         "and torch.compile works here",
     )
+    rec_kernel: Literal["auto", "dense", "sparse"] = Field(
+        "auto",
+        description="W ŝ on the steps where the model does not learn (dreams, planning, the "
+        "start of a game, a frozen model; when it learns, its learning pass gives W ŝ): as "
+        "agent.kernel",
+    )
     freeze_after: int | None = Field(
         None, ge=0, description="stop model learning after this many interactions (Fig 2E)"
     )

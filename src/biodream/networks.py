@@ -39,6 +39,12 @@ def init_normal(
     return out
 
 
+def _sparse(kernel: str, device: torch.device, N: int) -> bool:
+    """Whether W ŝ runs by its sparse recursion: ``kernel`` sparse, or auto on CPU at N >= 256
+    (on CUDA the dense product stays: ``nonzero`` would synchronize the device every step)."""
+    return kernel == "sparse" or (kernel == "auto" and device.type == "cpu" and N >= 256)
+
+
 class BatchedAdam:
     """Adam ascent with one parameter (and state) per realization and parameter group.
 
@@ -108,119 +114,157 @@ class BatchedAdam:
                 }
 
 
-def _rank1_adam_pass(
-    W,
-    m,
-    v,
-    post,
-    pre,
-    s_hat_next,
-    offdiag,
-    active,
-    lr_bc1,
-    bc2_sqrt,
-    b1: float,
-    b2: float,
-    eps: float,
-):
-    """One memory pass: g = outer(post, pre) ⊙ offdiag; Adam ascent on W (torch's update,
-    maximize=True); returns the next recurrent input W ŝ_next. ``active`` (B, 1, 1) bool
-    leaves a realization untouched."""
-    g = -(post.unsqueeze(-1) * pre.unsqueeze(-2)) * offdiag
+def _adam_ascent(W, m, v, g, active, lr_bc1, bc2_sqrt, b1: float, b2: float, eps: float):
+    """torch.optim.Adam's update (maximize=True) on W with ascent direction g, in place where
+    ``active`` (B, 1, 1) is True::
+
+        m ← β1 m + (1 - β1) g;  v ← β2 v + (1 - β2) g²
+        W ← W + lr/(1 - β1ᵗ) · m / (√v / √(1 - β2ᵗ) + ε)
+    """
+    g = -g
     m_new = b1 * m + (1 - b1) * g
     v_new = b2 * v + (1 - b2) * g * g
     W_new = W - lr_bc1 * m_new / (v_new.sqrt() / bc2_sqrt + eps)
     m.copy_(torch.where(active, m_new, m))
     v.copy_(torch.where(active, v_new, v))
     W.copy_(torch.where(active, W_new, W))
+
+
+def _rank1_adam_pass(
+    W, m, v, post, pre, s_hat_next, offdiag, active, lr_bc1, bc2_sqrt, b1, b2, eps
+):
+    """One memory pass over W (B, N, N): g = outer(post, pre) ⊙ offdiag, Adam ascent; returns
+    the next recurrent input W ŝ_next from the updated W."""
+    g = (post.unsqueeze(-1) * pre.unsqueeze(-2)) * offdiag
+    _adam_ascent(W, m, v, g, active, lr_bc1, bc2_sqrt, b1, b2, eps)
     return torch.bmm(W, s_hat_next.unsqueeze(-1)).squeeze(-1)
+
+
+def _readout_adam_pass(
+    R_xi, m_xi, v_xi, R_r, m_r, v_r, eps_xi, eps_r, s_bar, active, lr_xi, lr_r, bc2_sqrt,
+    b1, b2, eps,
+):  # fmt: skip
+    """Both model readouts in one call: G_ξ = outer(ε_ξ, s̄), G_r = outer(ε_r, s̄), Adam ascent."""
+    pre = s_bar.unsqueeze(-2)
+    _adam_ascent(R_xi, m_xi, v_xi, eps_xi.unsqueeze(-1) * pre, active, lr_xi, bc2_sqrt, b1, b2, eps)
+    _adam_ascent(R_r, m_r, v_r, eps_r.view(-1, 1, 1) * pre, active, lr_r, bc2_sqrt, b1, b2, eps)
 
 
 _COMPILED: dict[str, object] = {}
 
 
-def compiled_rank1_adam():
-    """The compiled form of :func:`_rank1_adam_pass` (static shapes), or None if torch.compile
+def _compile(name: str, fn, *example):
+    """``torch.compile(fn)`` (static shapes), tried once on ``example``; None if torch.compile
     cannot build it here (no C++ compiler, unsupported platform)."""
-    if "fn" not in _COMPILED:
+    if name not in _COMPILED:
         try:
-            fn = torch.compile(_rank1_adam_pass, dynamic=False)
-            z = torch.zeros(1, 2, 2)
-            fn(
-                z.clone(),
-                z.clone(),
-                z.clone(),
-                z[:, 0],
-                z[:, 0],
-                z[:, 0],
-                z[0],
-                z[:, :1, :1] == 0,
-                z[:, :1, :1],
-                z[:, :1, :1] + 1,
-                0.9,
-                0.999,
-                1e-5,
-            )
-            _COMPILED["fn"] = fn
+            cfn = torch.compile(fn, dynamic=False)
+            cfn(*example)
+            _COMPILED[name] = cfn
         except Exception:  # noqa: BLE001 - any failure means: use torch.optim.Adam
-            _COMPILED["fn"] = None
-    return _COMPILED["fn"]
+            _COMPILED[name] = None
+    return _COMPILED[name]
 
 
-class Rank1Adam:
-    """Adam ascent on batched W (B, N, N) whose gradient is the rank-1 outer(post, pre) with
-    zero diagonal, one compiled pass per step that also returns the next W ŝ.
+def compiled_rank1_adam():
+    """The compiled form of :func:`_rank1_adam_pass`, or None where torch.compile fails."""
+    z = torch.zeros(1, 2, 2)
+    one = z[:, :1, :1] + 1
+    args = (z.clone(), z.clone(), z.clone(), z[:, 0], z[:, 0], z[:, 0], z[0], one > 0, one, one)
+    return _compile("W", _rank1_adam_pass, *args, 0.9, 0.999, 1e-5)
 
-    Same update as :class:`BatchedAdam` (torch.optim.Adam, maximize=True), per realization,
-    without writing the gradient to memory: ~3 of the ~9 bytes-per-weight passes fewer.
-    """
 
-    def __init__(self, W: torch.Tensor, lr: float, adam: AdamConfig, fn):
-        self.W, self.lr, self.fn = W, lr, fn
+def compiled_readout_adam():
+    """The compiled form of :func:`_readout_adam_pass`, or None where torch.compile fails."""
+    z = torch.zeros(1, 2, 2)
+    one = z[:, :1, :1] + 1
+    R = (z.clone(), z.clone(), z.clone(), z[:, :1].clone(), z[:, :1].clone(), z[:, :1].clone())
+    return _compile("R", _readout_adam_pass, *R, z[:, 0], z[:, 0, 0], z[:, 0], one > 0, one, one,
+                    one, 0.9, 0.999, 1e-5)  # fmt: skip
+
+
+class _FusedAdam:
+    """Adam state (m, v, per-realization step counts) of batched tensors that one compiled
+    pass updates without writing the gradient to memory. Same numbers as
+    :class:`BatchedAdam` (torch.optim.Adam, maximize=True), and the same checkpoint names."""
+
+    def __init__(self, params: dict[str, tuple[torch.Tensor, float]], adam: AdamConfig, fn):
+        self.params, self.fn = params, fn
         self.b1, self.b2, self.eps = adam.beta1, adam.beta2, adam.eps
-        self.m = torch.zeros_like(W)
-        self.v = torch.zeros_like(W)
-        self.steps = np.zeros(W.shape[0], np.int64)
-        N = W.shape[-1]
-        self.offdiag = 1.0 - torch.eye(N, device=W.device, dtype=W.dtype)
+        self.moments = {
+            k: (torch.zeros_like(t), torch.zeros_like(t)) for k, (t, _) in params.items()
+        }
+        B = next(iter(params.values()))[0].shape[0]
+        self.steps = np.zeros(B, np.int64)
 
-    def step(self, post, pre, s_hat_next, mask=None) -> torch.Tensor:
+    def _begin(self, mask) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]:
+        """Count the step; per-realization lr/(1 - β1ᵗ) of each parameter, √(1 - β2ᵗ), active."""
         keep = np.ones(len(self.steps), bool) if mask is None else mask.cpu().numpy()
         self.steps += keep
         t = np.maximum(self.steps, 1).astype(np.float64)
-        shape = (-1, 1, 1)
-        dev, dt = self.W.device, self.W.dtype
-        lr_bc1 = torch.as_tensor(self.lr / (1 - self.b1**t), dtype=dt).to(dev).view(shape)
-        bc2 = torch.as_tensor(np.sqrt(1 - self.b2**t), dtype=dt).to(dev).view(shape)
-        active = torch.as_tensor(keep).to(dev).view(shape)
-        return self.fn(
-            self.W,
-            self.m,
-            self.v,
-            post,
-            pre,
-            s_hat_next,
-            self.offdiag,
-            active,
-            lr_bc1,
-            bc2,
-            self.b1,
-            self.b2,
-            self.eps,
-        )
+        W = next(iter(self.params.values()))[0]
+        dev, dt = W.device, W.dtype
+
+        def col(a):
+            return torch.as_tensor(a, dtype=dt).to(dev).view(-1, 1, 1)
+
+        lr = {k: col(lr / (1 - self.b1**t)) for k, (_, lr) in self.params.items()}
+        active = torch.as_tensor(keep).to(dev).view(-1, 1, 1)
+        return lr, col(np.sqrt(1 - self.b2**t)), active
 
     def state_tensors(self) -> dict[str, torch.Tensor]:
         if not self.steps.any():
             return {}
         step = torch.as_tensor(self.steps, dtype=torch.float32)
-        return {"W.adam.exp_avg": self.m, "W.adam.exp_avg_sq": self.v, "W.adam.step": step}
+        out = {}
+        for k, (m, v) in self.moments.items():
+            out.update({f"{k}.adam.exp_avg": m, f"{k}.adam.exp_avg_sq": v, f"{k}.adam.step": step})
+        return out
 
     def load_state_tensors(self, data: dict[str, torch.Tensor]) -> None:
-        if "W.adam.step" not in data:
-            return
-        self.m.copy_(data["W.adam.exp_avg"])
-        self.v.copy_(data["W.adam.exp_avg_sq"])
-        self.steps = data["W.adam.step"].cpu().numpy().astype(np.int64).reshape(-1)
+        for k, (m, v) in self.moments.items():
+            if f"{k}.adam.step" not in data:
+                return
+            m.copy_(data[f"{k}.adam.exp_avg"])
+            v.copy_(data[f"{k}.adam.exp_avg_sq"])
+            self.steps = data[f"{k}.adam.step"].cpu().numpy().astype(np.int64).reshape(-1)
+
+
+class Rank1Adam(_FusedAdam):
+    """Adam ascent on batched W (B, N, N) whose gradient is the rank-1 outer(post, pre) with
+    zero diagonal: one compiled pass per step that also returns the next W ŝ
+    (W, m, v read and written once: 6 of the 9 bytes-per-weight passes of torch.optim.Adam)."""
+
+    def __init__(self, W: torch.Tensor, lr: float, adam: AdamConfig, fn):
+        super().__init__({"W": (W, lr)}, adam, fn)
+        self.W = W
+        N = W.shape[-1]
+        self.offdiag = 1.0 - torch.eye(N, device=W.device, dtype=W.dtype)
+
+    def step(self, post, pre, s_hat_next, mask=None) -> torch.Tensor:
+        lr, bc2, active = self._begin(mask)
+        m, v = self.moments["W"]
+        return self.fn(
+            self.W, m, v, post, pre, s_hat_next, self.offdiag, active, lr["W"], bc2,
+            self.b1, self.b2, self.eps,
+        )  # fmt: skip
+
+
+class ReadoutAdam(_FusedAdam):
+    """Adam ascent on the model's readouts R^ξ (B, D, N) and R^r (B, 1, N) with the rank-1
+    gradients G_ξ = outer(ε_ξ, s̄), G_r = outer(ε_r, s̄): one compiled call per step."""
+
+    def __init__(self, R_xi, lr_xi: float, R_r, lr_r: float, adam: AdamConfig, fn):
+        super().__init__({"R_xi": (R_xi, lr_xi), "R_r": (R_r, lr_r)}, adam, fn)
+        self.R_xi, self.R_r = R_xi, R_r
+
+    def step(self, eps_xi, eps_r, s_bar, mask=None) -> None:
+        lr, bc2, active = self._begin(mask)
+        (m_xi, v_xi), (m_r, v_r) = self.moments["R_xi"], self.moments["R_r"]
+        self.fn(
+            self.R_xi, m_xi, v_xi, self.R_r, m_r, v_r, eps_xi, eps_r, s_bar, active,
+            lr["R_xi"], lr["R_r"], bc2, self.b1, self.b2, self.eps,
+        )  # fmt: skip
 
 
 class SpikingModule:
@@ -241,6 +285,11 @@ class SpikingModule:
         w_std = c.w_std if c.w_std is not None else 1.0 / np.sqrt(c.N)
         self.W = self._t(init_normal(rngs, (c.N, c.N), w_std, zero_diag=True))
         self.W_in = self._t(init_normal(rngs, (c.N, n_in), c.sigma_in))
+        self.sparse = False  # W ŝ by its recursion while W is fixed (subclasses decide)
+        self._W_T: torch.Tensor | None = None  # Wᵀ contiguous, for the sparse input
+        self._W_T_key: tuple[int, ...] = ()  # the _w_key() of the W that _W_T was made from
+        self._rec_key: tuple[int, ...] | None = None  # the _w_key() when state.rec was computed
+        self._n_updates = 0  # bumped by every learning step on W
         self.state = self.reset()
 
     def _t(self, a: np.ndarray) -> torch.Tensor:
@@ -248,16 +297,42 @@ class SpikingModule:
 
     def reset(self) -> LIFState:
         """v = V_0, s = ŝ = s̄ = e = 0 (start of every episode and dream)."""
+        self._rec_key = None  # rec = W ŝ = 0 holds for every W
         self.state = lif_init(self.B, self.N, self.lif, device=self.device, dtype=self.dtype)
         return self.state
+
+    def _w_key(self) -> tuple[int, ...]:
+        """Changes whenever W does: by a learning step (the fused Adam kernels do not bump
+        torch's version counter, so they count ``_n_updates``) or by an in-place torch op
+        (a checkpoint's ``copy_``)."""
+        return (self.W.data_ptr(), self.W._version, self._n_updates)
 
     def step(
         self, x: torch.Tensor, u: torch.Tensor | None = None, rec: torch.Tensor | None = None
     ) -> LIFState:
-        """Advance Δt with input I = W_in x, x (B, n_in); ``rec``: W ŝ if already known."""
+        """Advance Δt with input I = W_in x, x (B, n_in); ``rec``: W ŝ if already known.
+
+        Sparse: W ŝ by the recursion of :func:`biodream.neurons.recurrent_input` while W is
+        the one of the last step. Wᵀ is copied once per new W, on its second step (a
+        one-step W, as in short plans, takes the dense product instead of the copy)."""
+        key = self._w_key()
+        if self.sparse and rec is None and self._rec_key in (None, key):
+            if self._W_T_key != key and self._rec_key == key:
+                self._W_T = self.W.transpose(1, 2).contiguous()
+                self._W_T_key = key
+            if self._W_T_key == key:
+                rec = recurrent_input(self.state, self._W_T, self.lif)
+        self._rec_key = key
         I = torch.bmm(self.W_in, x.unsqueeze(-1)).squeeze(-1)
         self.state = lif_step(self.state, self.W, I, self.lif, u, rec)
         return self.state
+
+    def snapshot(self) -> tuple:
+        """The dynamic state, to :meth:`restore` after an imagined excursion (planning)."""
+        return self.state, self._rec_key
+
+    def restore(self, snap: tuple) -> None:
+        self.state, self._rec_key = snap
 
     def p(self) -> torch.Tensor:
         """Pseudo-derivative at the current v, (B, N)."""
@@ -283,35 +358,14 @@ class Agent(SpikingModule):
         self.R_pi = self._t(init_normal(rngs, (K, c.N), c.R_pi_std))
         self.opt = BatchedAdam({"W": (self.W, c.lr_W), "R_pi": (self.R_pi, c.lr_R_pi)}, adam)
         self.pi = torch.full((self.B, K), 1.0 / K, device=device, dtype=dtype)
-        auto = c.kernel == "auto" and device.type == "cpu" and c.N >= 256
-        self.sparse = c.kernel == "sparse" or auto
-        self._W_T: torch.Tensor | None = None  # Wᵀ contiguous, for the sparse input
-        self._n_updates = 0
-        self._W_T_key: tuple[int, ...] = ()  # the _w_key() of the W that _W_T was made from
-        self._rec_key: tuple[int, ...] | None = None  # the _w_key() when state.rec was computed
+        self.sparse = _sparse(c.kernel, device, c.N)
 
-    def _w_key(self) -> tuple[int, ...]:
-        """Changes whenever W does: by :meth:`update` (the fused Adam does not bump torch's
-        version counter) or by an in-place torch op (a checkpoint's ``copy_``)."""
-        return (self.W.data_ptr(), self.W._version, self._n_updates)
+    def snapshot(self) -> tuple:
+        return (*super().snapshot(), self.pi)
 
-    def reset(self) -> LIFState:
-        self._rec_key = None  # rec = W ŝ = 0 holds for every W
-        return super().reset()
-
-    def step(
-        self, x: torch.Tensor, u: torch.Tensor | None = None, rec: torch.Tensor | None = None
-    ) -> LIFState:
-        """As :meth:`SpikingModule.step`; sparse: W ŝ by the recursion of
-        :func:`biodream.neurons.recurrent_input` while W is the one of the last step."""
-        key = self._w_key()
-        if self.sparse and rec is None and self._rec_key in (None, key):
-            if self._W_T_key != key:
-                self._W_T = self.W.transpose(1, 2).contiguous()
-                self._W_T_key = key
-            rec = recurrent_input(self.state, self._W_T, self.lif)
-        self._rec_key = key
-        return super().step(x, u, rec)
+    def restore(self, snap: tuple) -> None:
+        *base, self.pi = snap
+        super().restore(tuple(base))
 
     def act(
         self, xi_in: torch.Tensor, u_action: torch.Tensor, u_spike: torch.Tensor | None = None
@@ -349,16 +403,20 @@ class WorldModel(SpikingModule):
         z = np.zeros((len(rngs), 1, c.N))
         self.R_xi = self._t(np.zeros((len(rngs), D, c.N)))
         self.R_r = self._t(z)
-        fn = None
+        self.sparse = _sparse(c.rec_kernel, device, c.N)
+        fn = fn_R = None
         if c.kernel == "compiled" or (c.kernel == "auto" and c.N >= 256):
-            fn = compiled_rank1_adam()
-            if fn is None and c.kernel == "compiled":
+            fn, fn_R = compiled_rank1_adam(), compiled_readout_adam()
+            if (fn is None or fn_R is None) and c.kernel == "compiled":
                 raise RuntimeError("model.kernel=compiled: torch.compile does not work here")
+            if fn is None or fn_R is None:
+                fn = fn_R = None
         self.fused = Rank1Adam(self.W, c.lr_W, adam, fn) if fn is not None else None
-        params = {"R_xi": (self.R_xi, c.lr_R_xi), "R_r": (self.R_r, c.lr_R_r)}
-        if self.fused is None:
-            params = {"W": (self.W, c.lr_W), **params}
-        self.opt = BatchedAdam(params, adam)
+        if fn_R is not None:
+            self.opt = ReadoutAdam(self.R_xi, c.lr_R_xi, self.R_r, c.lr_R_r, adam, fn_R)
+        else:
+            W, R_xi, R_r = (self.W, c.lr_W), (self.R_xi, c.lr_R_xi), (self.R_r, c.lr_R_r)
+            self.opt = BatchedAdam({"W": W, "R_xi": R_xi, "R_r": R_r}, adam)
         self._rec_next: torch.Tensor | None = None
         self._eye = torch.eye(K, device=device, dtype=dtype) * c.c_a
 
@@ -375,25 +433,35 @@ class WorldModel(SpikingModule):
 
     def learn(self, eps_xi: torch.Tensor, eps_r: torch.Tensor, mask=None) -> None:
         """One Adam ascent step of the world-model rule (SPEC §4) with errors ε_ξ, ε_r."""
-        st, g = self.state, self.opt.grads
+        st = self.state
         post = model_post(eps_xi, eps_r, self.p(), self.R_xi, self.R_r, self.c.c_rec_r)
         if self.fused is None:
+            g = self.opt.grads
             torch.mul(post.unsqueeze(-1), st.e.unsqueeze(-2), out=g["W"])  # G_rec
             self._zero_diag(g["W"])
-        torch.mul(eps_xi.unsqueeze(-1), st.s_bar.unsqueeze(-2), out=g["R_xi"])  # G_ξ
-        torch.mul(eps_r.view(-1, 1, 1), st.s_bar.unsqueeze(-2), out=g["R_r"])  # G_r
-        self.opt.step(mask)
-        if self.fused is not None:  # G_rec, Adam on W and the next W ŝ in one pass
+            torch.mul(eps_xi.unsqueeze(-1), st.s_bar.unsqueeze(-2), out=g["R_xi"])  # G_ξ
+            torch.mul(eps_r.view(-1, 1, 1), st.s_bar.unsqueeze(-2), out=g["R_r"])  # G_r
+            self.opt.step(mask)
+        else:  # G_ξ, G_r and Adam on R^ξ, R^r; then G_rec, Adam on W and the next W ŝ
+            self.opt.step(eps_xi, eps_r, st.s_bar, mask)
             p = self.lif
             s_hat_next = p.d_s * st.s_hat + (1.0 - p.d_s) * st.s
             self._rec_next = self.fused.step(post, st.e, s_hat_next, mask)
+        self._n_updates += 1
 
     def reset(self) -> LIFState:
         self._rec_next = None
         return super().reset()
 
+    def snapshot(self) -> tuple:
+        return (*super().snapshot(), self._rec_next)
+
+    def restore(self, snap: tuple) -> None:
+        *base, self._rec_next = snap
+        super().restore(tuple(base))
+
     def state_tensors(self) -> dict[str, torch.Tensor]:
-        """Adam states of W, R^ξ, R^r (same names whichever kernel runs W)."""
+        """Adam states of W, R^ξ, R^r (same names whichever kernel runs them)."""
         out = self.opt.state_tensors()
         if self.fused is not None:
             out.update(self.fused.state_tensors())

@@ -334,13 +334,14 @@ def plan(
 ) -> torch.Tensor:
     """Plan j of this game: save both networks' state, imagine n_fut steps from the real ξ,
     restore the state (paper §Planning). Evidence goes to ``ev`` in its own trace."""
-    saved = (sys.agent.state, sys.agent.pi, sys.model.state)
+    saved = (sys.agent.snapshot(), sys.model.snapshot())
     u_act = sys.tensor(sys.streams.uniform((n_fut,), game, PLAN, j, ACTION)).T.contiguous()
     u_as, u_ms = sys.spike_uniforms(n_fut, game, PLAN, j)
     if ev is not None:
         ev.begin()
     traj, _ = imagine(sys, xi, n_fut, ev, u_act, u_as, u_ms)
-    sys.agent.state, sys.agent.pi, sys.model.state = saved
+    sys.agent.restore(saved[0])
+    sys.model.restore(saved[1])
     return traj
 
 
