@@ -47,6 +47,9 @@ VARIANTS = {
     "pong": ["--world", "pong-ram"],
     "pong-dream-plan": ["--world", "pong-ram", "--dreams", "1", "--plan", "1"],
     "toy": ["--world", "toy-bandit"],
+    # the compiled Adam passes of the model (W and the readouts) and the sparse inputs
+    "compiled": ["--world", "pong-ram", "--set", "model.kernel=compiled"]
+    + ["--set", "model.rec_kernel=sparse", "--set", "agent.kernel=sparse"],
 }
 """Conditions killed and resumed: (dreams on by default in the debug preset)."""
 
@@ -123,6 +126,7 @@ def one_line_error(code: int, capsys) -> str:
         ("pong", [0, 2, 5, 8]),
         ("pong-dream-plan", [5]),
         ("toy", [5]),
+        ("compiled", [5]),
     ],
 )
 def test_killed_and_resumed_run_equals_the_uninterrupted_one(tmp_path, baselines, variant, kills):

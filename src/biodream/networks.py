@@ -215,9 +215,9 @@ class _FusedAdam:
     def state_tensors(self) -> dict[str, torch.Tensor]:
         if not self.steps.any():
             return {}
-        step = torch.as_tensor(self.steps, dtype=torch.float32)
         out = {}
         for k, (m, v) in self.moments.items():
+            step = torch.as_tensor(self.steps, dtype=torch.float32)  # one per name: no sharing
             out.update({f"{k}.adam.exp_avg": m, f"{k}.adam.exp_avg_sq": v, f"{k}.adam.step": step})
         return out
 
