@@ -203,14 +203,11 @@ class _FusedAdam:
         self.steps += keep
         t = np.maximum(self.steps, 1).astype(np.float64)
         W = next(iter(self.params.values()))[0]
-        dev, dt = W.device, W.dtype
-
-        def col(a):
-            return torch.as_tensor(a, dtype=dt).to(dev).view(-1, 1, 1)
-
-        lr = {k: col(lr / (1 - self.b1**t)) for k, (_, lr) in self.params.items()}
-        active = torch.as_tensor(keep).to(dev).view(-1, 1, 1)
-        return lr, col(np.sqrt(1 - self.b2**t)), active
+        rows = [lr / (1 - self.b1**t) for _, lr in self.params.values()]
+        rows += [np.sqrt(1 - self.b2**t), keep]
+        cols = torch.from_numpy(np.stack(rows)).to(W.device, W.dtype).view(len(rows), -1, 1, 1)
+        lr = dict(zip(self.params, cols[:-2], strict=True))
+        return lr, cols[-2], cols[-1] > 0
 
     def state_tensors(self) -> dict[str, torch.Tensor]:
         if not self.steps.any():
