@@ -213,6 +213,12 @@ def test_reproduce_several_panels_shares_their_conditions(tmp_path):
     assert p.returncode == 0, p.stderr
     assert sorted(x.name for x in (tmp_path / "d").iterdir() if x.is_dir()) == ["planning-n-fut-2"]
     assert "no condition 'x'" in one_line_error(run("reproduce", "fig3d", "--skip", "x"))
+    # --no-reuse: the finished fig2c "no dreaming" beside it is not copied but trained here
+    p = run("reproduce", "fig3c", *tiny, "--out", str(tmp_path / "fig3c-again"), "--no-reuse")
+    assert p.returncode == 0, p.stderr
+    assert "fig3c: 2 training run(s)" in p.stdout
+    assert not (tmp_path / "fig3c-again" / "no-planning" / "REUSED").exists()
+    assert (tmp_path / "fig3c-again" / "no-planning" / "DONE").exists()
 
 
 def test_encoder_train_tiny(tmp_path):
@@ -241,6 +247,6 @@ def test_bench_smoke(tmp_path):
     assert p.returncode == 0, p.stderr
     text = out.read_text()
     needles = ("time per realization-game", "emulator", "model learning", "bandwidth floor")
-    for needle in (*needles, "agent.kernel=dense"):
+    for needle in (*needles, "agent.kernel=dense model.rec_kernel=dense"):
         assert needle in text
     assert "--batches" in one_line_error(run("bench", "--batches", "x"))

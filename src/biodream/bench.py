@@ -94,6 +94,8 @@ def split(
     u = torch.rand(T, B, dtype=sys.dtype, device=sys.device)
 
     def dynamics():
+        # the model does not learn here, so its W ŝ takes the path of dreams and plans; in
+        # an awake game its learning pass gives W ŝ (counted under model learning)
         sys.agent.reset()
         sys.model.reset()
         for t in range(T):
@@ -221,9 +223,10 @@ def run_bench(
         if not k.startswith("_"):
             say(f"  {k:18s} {v * 1e3:8.2f} ms")
     other = "dense" if device == "cpu" else "sparse"
-    alt = split(world, Bmax, device, dtype, extra=[f"agent.kernel={other}"])["network dynamics"]
+    sets = [f"agent.kernel={other}", f"model.rec_kernel={other}"]
+    alt = split(world, Bmax, device, dtype, extra=sets)["network dynamics"]
     say(
-        f"  network dynamics with agent.kernel={other} (W ŝ as "
+        f"  network dynamics with {' '.join(sets)} (W ŝ as "
         f"{'one product' if other == 'dense' else 'a gather of spiking columns'}): "
         f"{alt * 1e3:.2f} ms"
     )

@@ -256,6 +256,13 @@ def build_parser() -> argparse.ArgumentParser:
         "with several panels, the directory that holds one folder per panel (default runs)",
     )
     r.add_argument(
+        "--no-reuse",
+        action="store_true",
+        help="train every condition here: never copy a finished run with the same config from "
+        "another panel's folder beside --out (conditions two panels of this command share "
+        "still train once)",
+    )
+    r.add_argument(
         "--only",
         type=_names,
         default=[],
@@ -539,7 +546,7 @@ def cmd_reproduce(a: argparse.Namespace) -> int:
     t0 = time.time()
     run_panels(
         list(zip(panels, outs, strict=True)),
-        outs[0].parent,
+        None if a.no_reuse else outs[0].parent,
         realizations=a.realizations,
         games=a.games,
         preset=a.preset,

@@ -520,8 +520,9 @@ def run_panels(
     """:func:`run_panel` for several panels (panel, out) in one pool of ``jobs`` workers.
 
     A condition two panels share (the same config) trains once and is copied; finished
-    runs under ``shared_root/<panel>/<condition>/`` are reused the same way.  The longest
-    trainings start first.  Every panel is drawn at the end.  Returns the output dirs.
+    runs under ``shared_root/<panel>/<condition>/`` are reused the same way (None: never).
+    The longest trainings start first.  Every panel is drawn at the end.  Returns the output
+    dirs.
     """
     plans = []
     finished = _finished_runs(shared_root) if shared_root is not None else {}
@@ -536,7 +537,8 @@ def run_panels(
         dirs = condition_dirs(panel, out)
         _reuse(configs, dirs, finished, progress)
         plans.append((panel, configs, dirs))
-    n_pending = sum(len(pending_conditions(c, d)) for _, c, d in plans)
+    # distinct trainings still to run (a condition two panels share counts once)
+    n_pending = len({_key(c[lb]) for _, c, d in plans for lb in pending_conditions(c, d)})
     n_parts = math.ceil(jobs / n_pending) if n_pending else 1
     tasks: list[tuple[Config, Path]] = []
     copies: list[tuple[Path, Path]] = []
