@@ -140,47 +140,46 @@ def _rank1_adam_pass(
     return torch.bmm(W, s_hat_next.unsqueeze(-1)).squeeze(-1)
 
 
-def _readout_adam_pass(
-    R_xi, m_xi, v_xi, R_r, m_r, v_r, eps_xi, eps_r, s_bar, active, lr_xi, lr_r, bc2_sqrt,
-    b1, b2, eps,
+def _model_adam_pass(
+    W, m, v, R_xi, m_xi, v_xi, R_r, m_r, v_r, post, e, s_hat_next, eps_xi, eps_r, s_bar,
+    offdiag, active, lr_W, lr_xi, lr_r, bc2_sqrt, b1, b2, eps,
 ):  # fmt: skip
-    """Both model readouts in one call: G_ξ = outer(ε_ξ, s̄), G_r = outer(ε_r, s̄), Adam ascent."""
+    """The world model's whole learning step in one call (SPEC §4): Adam ascent on R^ξ with
+    G_ξ = outer(ε_ξ, s̄), on R^r with G_r = outer(ε_r, s̄) and on W with G_rec = outer(post, e)
+    (:func:`_rank1_adam_pass`); returns the next W ŝ."""
     pre = s_bar.unsqueeze(-2)
     _adam_ascent(R_xi, m_xi, v_xi, eps_xi.unsqueeze(-1) * pre, active, lr_xi, bc2_sqrt, b1, b2, eps)
     _adam_ascent(R_r, m_r, v_r, eps_r.view(-1, 1, 1) * pre, active, lr_r, bc2_sqrt, b1, b2, eps)
+    return _rank1_adam_pass(W, m, v, post, e, s_hat_next, offdiag, active, lr_W, bc2_sqrt, b1,
+                            b2, eps)  # fmt: skip
 
 
-_COMPILED: dict[str, object] = {}
+_COMPILED: dict[tuple[str, str], object] = {}
 
 
 def _compile(name: str, fn, *example):
-    """``torch.compile(fn)`` (static shapes), tried once on ``example``; None if torch.compile
-    cannot build it here (no C++ compiler, unsupported platform)."""
-    if name not in _COMPILED:
+    """``torch.compile(fn)`` (static shapes), tried once per device type on ``example``; None
+    if torch.compile cannot build it there (no C++ compiler on CPU, no Triton on CUDA)."""
+    key = (name, example[0].device.type)
+    if key not in _COMPILED:
         try:
             cfn = torch.compile(fn, dynamic=False)
             cfn(*example)
-            _COMPILED[name] = cfn
+            _COMPILED[key] = cfn
         except Exception:  # noqa: BLE001 - any failure means: use torch.optim.Adam
-            _COMPILED[name] = None
-    return _COMPILED[name]
+            _COMPILED[key] = None
+    return _COMPILED[key]
 
 
-def compiled_rank1_adam():
-    """The compiled form of :func:`_rank1_adam_pass`, or None where torch.compile fails."""
-    z = torch.zeros(1, 2, 2)
+def compiled_model_adam(device: torch.device | str = "cpu"):
+    """The compiled form of :func:`_model_adam_pass`, or None where torch.compile fails."""
+    z = torch.zeros(1, 2, 2, device=device)
     one = z[:, :1, :1] + 1
-    args = (z.clone(), z.clone(), z.clone(), z[:, 0], z[:, 0], z[:, 0], z[0], one > 0, one, one)
-    return _compile("W", _rank1_adam_pass, *args, 0.9, 0.999, 1e-5)
-
-
-def compiled_readout_adam():
-    """The compiled form of :func:`_readout_adam_pass`, or None where torch.compile fails."""
-    z = torch.zeros(1, 2, 2)
-    one = z[:, :1, :1] + 1
+    W = (z.clone(), z.clone(), z.clone())
     R = (z.clone(), z.clone(), z.clone(), z[:, :1].clone(), z[:, :1].clone(), z[:, :1].clone())
-    return _compile("R", _readout_adam_pass, *R, z[:, 0], z[:, 0, 0], z[:, 0], one > 0, one, one,
-                    one, 0.9, 0.999, 1e-5)  # fmt: skip
+    vecs = (z[:, 0], z[:, 0], z[:, 0], z[:, 0], z[:, 0, 0], z[:, 0])
+    return _compile("model", _model_adam_pass, *W, *R, *vecs, z[0], one > 0, one, one, one, one,
+                    0.9, 0.999, 1e-5)  # fmt: skip
 
 
 class _FusedAdam:
@@ -227,40 +226,26 @@ class _FusedAdam:
             self.steps = data[f"{k}.adam.step"].cpu().numpy().astype(np.int64).reshape(-1)
 
 
-class Rank1Adam(_FusedAdam):
-    """Adam ascent on batched W (B, N, N) whose gradient is the rank-1 outer(post, pre) with
-    zero diagonal: one compiled pass per step that also returns the next W ŝ
-    (W, m, v read and written once: 6 of the 9 bytes-per-weight passes of torch.optim.Adam)."""
+class ModelAdam(_FusedAdam):
+    """Adam ascent on the world model's W (B, N, N), R^ξ (B, D, N) and R^r (B, 1, N), whose
+    gradients are rank-1 outer products (SPEC §4), in one compiled call per step that also
+    returns the next W ŝ. W, m and v are read and written once: 6 of the 9 bytes-per-weight
+    passes of torch.optim.Adam, which also writes and reads the gradient."""
 
-    def __init__(self, W: torch.Tensor, lr: float, adam: AdamConfig, fn):
-        super().__init__({"W": (W, lr)}, adam, fn)
-        self.W = W
+    def __init__(self, W, R_xi, R_r, c: ModelConfig, adam: AdamConfig, fn):
+        params = {"W": (W, c.lr_W), "R_xi": (R_xi, c.lr_R_xi), "R_r": (R_r, c.lr_R_r)}
+        super().__init__(params, adam, fn)
+        self.tensors = (W, R_xi, R_r)
         N = W.shape[-1]
         self.offdiag = 1.0 - torch.eye(N, device=W.device, dtype=W.dtype)
 
-    def step(self, post, pre, s_hat_next, mask=None) -> torch.Tensor:
+    def step(self, post, e, s_hat_next, eps_xi, eps_r, s_bar, mask=None) -> torch.Tensor:
         lr, bc2, active = self._begin(mask)
-        m, v = self.moments["W"]
+        (W, R_xi, R_r), mom = self.tensors, self.moments
         return self.fn(
-            self.W, m, v, post, pre, s_hat_next, self.offdiag, active, lr["W"], bc2,
+            W, *mom["W"], R_xi, *mom["R_xi"], R_r, *mom["R_r"], post, e, s_hat_next, eps_xi,
+            eps_r, s_bar, self.offdiag, active, lr["W"], lr["R_xi"], lr["R_r"], bc2,
             self.b1, self.b2, self.eps,
-        )  # fmt: skip
-
-
-class ReadoutAdam(_FusedAdam):
-    """Adam ascent on the model's readouts R^ξ (B, D, N) and R^r (B, 1, N) with the rank-1
-    gradients G_ξ = outer(ε_ξ, s̄), G_r = outer(ε_r, s̄): one compiled call per step."""
-
-    def __init__(self, R_xi, lr_xi: float, R_r, lr_r: float, adam: AdamConfig, fn):
-        super().__init__({"R_xi": (R_xi, lr_xi), "R_r": (R_r, lr_r)}, adam, fn)
-        self.R_xi, self.R_r = R_xi, R_r
-
-    def step(self, eps_xi, eps_r, s_bar, mask=None) -> None:
-        lr, bc2, active = self._begin(mask)
-        (m_xi, v_xi), (m_r, v_r) = self.moments["R_xi"], self.moments["R_r"]
-        self.fn(
-            self.R_xi, m_xi, v_xi, self.R_r, m_r, v_r, eps_xi, eps_r, s_bar, active,
-            lr["R_xi"], lr["R_r"], bc2, self.b1, self.b2, self.eps,
         )  # fmt: skip
 
 
@@ -401,19 +386,16 @@ class WorldModel(SpikingModule):
         self.R_xi = self._t(np.zeros((len(rngs), D, c.N)))
         self.R_r = self._t(z)
         self.sparse = _sparse(c.rec_kernel, device, c.N)
-        fn = fn_R = None
+        fn = None
         if c.kernel == "compiled" or (c.kernel == "auto" and c.N >= 256):
-            fn, fn_R = compiled_rank1_adam(), compiled_readout_adam()
-            if (fn is None or fn_R is None) and c.kernel == "compiled":
+            fn = compiled_model_adam(device)
+            if fn is None and c.kernel == "compiled":
                 raise RuntimeError("model.kernel=compiled: torch.compile does not work here")
-            if fn is None or fn_R is None:
-                fn = fn_R = None
-        self.fused = Rank1Adam(self.W, c.lr_W, adam, fn) if fn is not None else None
-        if fn_R is not None:
-            self.opt = ReadoutAdam(self.R_xi, c.lr_R_xi, self.R_r, c.lr_R_r, adam, fn_R)
+        if fn is not None:
+            self.opt = self.fused = ModelAdam(self.W, self.R_xi, self.R_r, c, adam, fn)
         else:
             W, R_xi, R_r = (self.W, c.lr_W), (self.R_xi, c.lr_R_xi), (self.R_r, c.lr_R_r)
-            self.opt = BatchedAdam({"W": W, "R_xi": R_xi, "R_r": R_r}, adam)
+            self.opt, self.fused = BatchedAdam({"W": W, "R_xi": R_xi, "R_r": R_r}, adam), None
         self._rec_next: torch.Tensor | None = None
         self._eye = torch.eye(K, device=device, dtype=dtype) * c.c_a
 
@@ -439,11 +421,10 @@ class WorldModel(SpikingModule):
             torch.mul(eps_xi.unsqueeze(-1), st.s_bar.unsqueeze(-2), out=g["R_xi"])  # G_ξ
             torch.mul(eps_r.view(-1, 1, 1), st.s_bar.unsqueeze(-2), out=g["R_r"])  # G_r
             self.opt.step(mask)
-        else:  # G_ξ, G_r and Adam on R^ξ, R^r; then G_rec, Adam on W and the next W ŝ
-            self.opt.step(eps_xi, eps_r, st.s_bar, mask)
+        else:  # G_ξ, G_r, G_rec, Adam on R^ξ, R^r and W, and the next W ŝ, in one call
             p = self.lif
             s_hat_next = p.d_s * st.s_hat + (1.0 - p.d_s) * st.s
-            self._rec_next = self.fused.step(post, st.e, s_hat_next, mask)
+            self._rec_next = self.fused.step(post, st.e, s_hat_next, eps_xi, eps_r, st.s_bar, mask)
         self._n_updates += 1
 
     def reset(self) -> LIFState:
@@ -456,15 +437,3 @@ class WorldModel(SpikingModule):
     def restore(self, snap: tuple) -> None:
         *base, self._rec_next = snap
         super().restore(tuple(base))
-
-    def state_tensors(self) -> dict[str, torch.Tensor]:
-        """Adam states of W, R^ξ, R^r (same names whichever kernel runs them)."""
-        out = self.opt.state_tensors()
-        if self.fused is not None:
-            out.update(self.fused.state_tensors())
-        return out
-
-    def load_state_tensors(self, data: dict[str, torch.Tensor]) -> None:
-        self.opt.load_state_tensors(data)
-        if self.fused is not None:
-            self.fused.load_state_tensors(data)
