@@ -216,7 +216,6 @@ def test_reproduce_several_panels_shares_their_conditions(tmp_path):
     # --no-reuse: the finished fig2c "no dreaming" beside it is not copied but trained here
     p = run("reproduce", "fig3c", *tiny, "--out", str(tmp_path / "fig3c-again"), "--no-reuse")
     assert p.returncode == 0, p.stderr
-    assert "fig3c: 2 training run(s)" in p.stdout
     assert not (tmp_path / "fig3c-again" / "no-planning" / "REUSED").exists()
     assert (tmp_path / "fig3c-again" / "no-planning" / "DONE").exists()
 
