@@ -44,17 +44,41 @@ def measure(P: int, T: int, B: int, games: int) -> list[float]:
     return res
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):
+        """Bad input: one line and exit code 2, no usage block."""
+        self.exit(2, f"layout.py: {message}\n")
+
+
+def _positive(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: want a positive integer")
+    return int(text)
+
+
+def _layouts(text: str) -> list[tuple[int, int]]:
+    """``1x1,2x1`` → [(1, 1), (2, 1)]; a clear argparse error otherwise."""
+    try:
+        out = [tuple(int(x) for x in lay.lower().split("x")) for lay in text.split(",")]
+    except ValueError:
+        out = []
+    if not out or any(len(lay) != 2 or min(lay) < 1 for lay in out):
+        raise argparse.ArgumentTypeError(f"{text!r}: want PxT[,PxT...], e.g. 1x1,2x1")
+    return out
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--B", type=int, default=10, help="realizations per process (default 10)")
-    ap.add_argument("--games", type=int, default=3, help="timed games per process (default 3)")
-    ap.add_argument("--layouts", default="1x1,1x2,2x1", help="PxT list (default 1x1,1x2,2x1)")
+    ap = _Parser(description=__doc__.splitlines()[0])
+    add = ap.add_argument
+    add("--B", type=_positive, default=10, help="realizations per process (default 10)")
+    add("--games", type=_positive, default=3, help="timed games per process (default 3)")
+    add("--layouts", type=_layouts, default="1x1,1x2,2x1", help="PxT list (default 1x1,1x2,2x1)")
     a = ap.parse_args()
     print(f"{os.cpu_count()} cores; B = {a.B}; one dream per game; {a.games} timed games")
     print(f"{'layout':>8} {'ms per realization-game (each process)':>40} {'games/s':>9}")
     base = None
-    for lay in a.layouts.split(","):
-        P, T = (int(x) for x in lay.lower().split("x"))
+    for P, T in a.layouts:
+        lay = f"{P}x{T}"
         t0 = time.perf_counter()
         per = measure(P, T, a.B, a.games)
         rate = sum(1 / s for s in per)

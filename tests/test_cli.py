@@ -238,6 +238,23 @@ def test_encoder_train_tiny(tmp_path):
     assert any(out.glob("*.safetensors")) and any(out.glob("*.json"))
 
 
+def test_layout_benchmark_smoke():
+    """benchmarks/layout.py as the README runs it, at a tiny budget; bad input is one line."""
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "layout.py"
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+
+    def layout(*args):
+        return subprocess.run([sys.executable, str(script), *args], capture_output=True,
+                              text=True, env=env, timeout=300)  # fmt: skip
+
+    p = layout("--B", "1", "--games", "1", "--layouts", "1x1")
+    assert p.returncode == 0, p.stderr
+    row = [ln for ln in p.stdout.splitlines() if ln.strip().startswith("1x1")]
+    assert len(row) == 1 and "1.00x" in row[0], p.stdout
+    assert "PxT" in one_line_error(layout("--layouts", "2y1"))
+    assert "positive" in one_line_error(layout("--games", "0"))
+
+
 def test_bench_smoke(tmp_path):
     out = tmp_path / "bench.txt"
     p = run(

@@ -227,17 +227,25 @@ def test_spike_input_is_the_dense_product():
     torch.testing.assert_close(spike_input(W.transpose(1, 2).contiguous(), s), want)
 
 
-@pytest.mark.parametrize("module, n_fut", [("agent", 0), ("agent", 2), ("model", 0), ("model", 4)])
-def test_sparse_input_equals_the_dense_product(module, n_fut):
+@pytest.mark.parametrize(
+    "module, n_fut, learning",
+    [("agent", 0, "auto"), ("agent", 2, "auto"), ("model", 0, "auto"), ("model", 4, "auto"),
+     ("model", 4, "compiled")],
+)  # fmt: skip
+def test_sparse_input_equals_the_dense_product(module, n_fut, learning):
     """agent.kernel=sparse / model.rec_kernel=sparse (W ŝ by its recursion, a gather of the
     spiking neurons' columns) gives the dense product's numbers over games, dreams, plans,
-    learning steps and, for the model, frozen steps (Fig 2E) where no learning pass gives W ŝ."""
+    learning steps and, for the model, frozen steps (Fig 2E) where no learning pass gives W ŝ.
+    ``learning=compiled``: the sparse model beside its compiled learning pass (which hands
+    over W ŝ), against the dense model learning by torch.optim.Adam."""
     key = "agent.kernel" if module == "agent" else "model.rec_kernel"
     out = {}
     for kernel in ("dense", "sparse"):
         sets = [f"phases.n_fut={n_fut}", f"{key}={kernel}", f"{module}.h=2.0"]
         if module == "model":
             sets.append("model.freeze_after=20")
+            if learning == "compiled":
+                sets.append("model.kernel=" + ("compiled" if kernel == "sparse" else "torch"))
         cfg = resolve("authors", SMALL + sets, world="toy-track", realizations=3, games=3,
                       dtype="float64")  # fmt: skip
         sys = build_system(cfg)
