@@ -11,17 +11,17 @@ import numpy as np
 import pytest
 from synthetic import write_done, write_metrics
 
-from biodream import experiments, stats
+from biodream import experiments, panels, scheduling, stats
 from biodream.config import known_keys, resolve
-from biodream.experiments import (
+from biodream.experiments import run_panel
+from biodream.panels import (
     PANELS,
     ExperimentError,
     Panel,
     condition_config,
     condition_dirs,
-    condition_tasks,
-    run_panel,
 )
+from biodream.scheduling import condition_tasks
 
 # --------------------------------------------------------------------------- panels
 
@@ -109,14 +109,14 @@ def test_overrides_reach_the_config():
 
 
 def test_list_panels_names_every_panel():
-    text = experiments.list_panels()
+    text = panels.list_panels()
     for name in PANELS:
         assert re.search(rf"^{re.escape(name)}\s", text, re.M)
 
 
 def test_unknown_panel_is_a_clear_error():
     with pytest.raises(ExperimentError, match="fig2c"):
-        experiments.get_panel("fig9z")
+        panels.get_panel("fig9z")
 
 
 # --------------------------------------------------------------------------- run directories
@@ -138,7 +138,7 @@ class CountingTrain:
 @pytest.fixture
 def counting(monkeypatch):
     fake = CountingTrain()
-    monkeypatch.setattr(experiments, "_train", fake)
+    monkeypatch.setattr(scheduling, "_train", fake)
     return fake
 
 
@@ -365,7 +365,7 @@ def test_inspection_figures_from_real_records(tmp_path):
     assert rec["agent.s"].ndim == 3 and rec["xi"].shape[-1] == 4
     for name in ("fig1c", "fig1d", "fig2a", "fig2b"):
         (label,) = PANELS[name].conditions
-        link = tmp_path / experiments.slug(label)
+        link = tmp_path / panels.slug(label)
         if not link.exists():
             link.symlink_to(tmp_path / "planning")
         paths = experiments.redraw(name, tmp_path, quiet=True)
@@ -426,13 +426,13 @@ def test_a_finished_sibling_panel_is_reused_not_retrained(tmp_path, counting):
 
 def test_select_conditions_by_label_or_slug():
     fig2d, fig3d = PANELS["fig2d"], PANELS["fig3d"]
-    out = experiments.select_conditions([fig2d, fig3d], skip=["planning-n-fut-8"])
+    out = panels.select_conditions([fig2d, fig3d], skip=["planning-n-fut-8"])
     assert [p.name for p in out] == ["fig2d", "fig3d"] and out[0] is fig2d
     assert "planning n_fut=8" not in out[1].conditions and len(out[1].conditions) == 4
-    out = experiments.select_conditions([fig2d, fig3d], only=["planning n_fut=2"])
+    out = panels.select_conditions([fig2d, fig3d], only=["planning n_fut=2"])
     assert [(p.name, list(p.conditions)) for p in out] == [("fig3d", ["planning n_fut=2"])]
     with pytest.raises(ExperimentError, match=r"no condition 'nope'.*planning-n-fut-2"):
-        experiments.select_conditions([fig3d], only=["nope"])
+        panels.select_conditions([fig3d], only=["nope"])
 
 
 def test_dream_variants_panel_runs(tmp_path):

@@ -14,7 +14,8 @@ from synthetic import write_done as write_run
 
 from biodream import figures
 from biodream.config import resolve
-from biodream.experiments import PANELS, condition_config, condition_dirs, redraw
+from biodream.experiments import redraw
+from biodream.panels import PANELS, condition_config, condition_dirs
 from biodream.worlds.base import World, WorldSpec
 
 

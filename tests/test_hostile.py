@@ -24,8 +24,8 @@ import pytest
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
-from biodream.experiments import _finished_runs, copy_run
 from biodream.runs import lock_run, run_finished
+from biodream.scheduling import copy_run, finished_runs
 from biodream.training import _digest
 from biodream.worlds.gym_world import STATE_PICKLE
 
@@ -559,7 +559,7 @@ def test_an_interrupted_reuse_copy_leaves_nothing_half_made(tmp_path, cartpole):
     half = dst.with_name(f".dreaming.copy-{dead}")
     shutil.copytree(cartpole, half, ignore=shutil.ignore_patterns("weights*", "metrics*"))
     # the kill came mid-copy: the leftover is never taken for a finished run
-    assert set(_finished_runs(root).values()) == {src}
+    assert set(finished_runs(root).values()) == {src}
     assert not dst.exists()
     copy_run(src, dst)  # the rerun
     assert run_finished(dst) and not half.exists()

@@ -501,8 +501,8 @@ def _resume_config(a: argparse.Namespace, run_dir: Path) -> C.Config:
     """The saved config of ``run_dir`` for ``--resume``. Options that would change it are
     refused, naming the keys; ``--device`` and ``--checkpoint-every`` apply to this session
     (config.json keeps the saved values)."""
-    from .experiments import config_differences
     from .runs import SESSION_KEYS, read_config
+    from .scheduling import config_differences
 
     saved = read_config(run_dir)
     diffs = []
@@ -655,7 +655,8 @@ def _jobs(a: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(a: argparse.Namespace) -> int:
-    from .experiments import PANELS, ExperimentError, get_panel, run_panels, select_conditions
+    from .experiments import run_panels
+    from .panels import PANELS, ExperimentError, get_panel, select_conditions
 
     names = list(PANELS) if a.panel == ["all"] else list(dict.fromkeys(a.panel))
     panels = select_conditions([get_panel(n) for n in names], a.only, a.skip)
@@ -738,7 +739,7 @@ def cmd_figure(a: argparse.Namespace) -> int:
 
 
 def cmd_list(a: argparse.Namespace) -> int:
-    from .experiments import list_panels
+    from .panels import list_panels
 
     print(list_panels())
     return 0
@@ -890,7 +891,7 @@ _USER_ERRORS = (
     ("biodream.runs", "RunError"),
     ("biodream.worlds.base", "WorldError"),
     ("biodream.training", "TrainingDiverged"),
-    ("biodream.experiments", "ExperimentError"),
+    ("biodream.panels", "ExperimentError"),
     ("biodream.figures", "FigureError"),
     ("biodream.stats", "StatsError"),
     ("biodream.parallel", "TaskError"),

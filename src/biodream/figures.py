@@ -1,6 +1,8 @@
-"""The paper's figure panels, drawn from saved runs only (metrics.csv, config.json, records).
+"""The paper's figure panels, drawn from saved runs (metrics.csv, config.json, records).
 
-Each figure function takes a :class:`~biodream.experiments.Panel` and the panel's output
+The frame panels (``dream_frames``, ``perception``) also :func:`replay` a run's recorded
+actions in a fresh emulator of its world, to show the real frames next to the dreamed ones.
+Each figure function takes a :class:`~biodream.panels.Panel` and the panel's output
 directory (``out/<condition-slug>/`` per condition, see :func:`biodream.experiments.run_panel`)
 and writes ``out/<panel>.png`` and ``out/<panel>.pdf``.  :func:`draw_panel` dispatches by
 ``Panel.plot``:
@@ -33,9 +35,9 @@ from matplotlib.colors import to_rgb  # noqa: E402
 
 from biodream import stats  # noqa: E402
 from biodream.config import Config, load_config  # noqa: E402
+from biodream.panels import Panel, condition_dirs, get_panel  # noqa: E402
 
 if TYPE_CHECKING:
-    from biodream.experiments import Panel
     from biodream.worlds.base import World
 
 DREAMING, PLANNING, BASELINE, FREEZE = "tab:orange", "tab:green", "black", "tab:blue"
@@ -187,8 +189,6 @@ def reward_curve(ax: Any, x: np.ndarray, y: np.ndarray, colour: Any, label: str)
 
 
 def _present(panel: Panel, run_dir: Path) -> dict[str, Path]:
-    from biodream.experiments import condition_dirs
-
     dirs = condition_dirs(panel, run_dir)
     found = {k: d for k, d in dirs.items() if stats.run_parts(d)}
     missing = [k for k in dirs if k not in found]
@@ -398,8 +398,6 @@ PLOTS = {
 
 def draw_panel(panel_name: str, run_dir: Path) -> list[Path]:
     """Draw panel ``panel_name`` from the saved runs under ``run_dir``; returns the files."""
-    from biodream.experiments import get_panel
-
     panel = get_panel(panel_name)
     if panel.plot not in PLOTS:
         raise FigureError(f"{panel_name}: unknown plot {panel.plot!r} (valid: {', '.join(PLOTS)})")

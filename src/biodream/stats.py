@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -269,7 +270,7 @@ def condition_stats(
 
 
 def summarize(
-    runs: dict[str, Path | RunMetrics], threshold: float = 0.0, block: int = BLOCK
+    runs: Mapping[str, Path | RunMetrics], threshold: float = 0.0, block: int = BLOCK
 ) -> StatsTable:
     """Statistics of each condition (label → condition directory or loaded metrics)."""
     rows = [

@@ -21,7 +21,8 @@ from typing import Any
 
 from biodream import parallel, stats
 from biodream.config import Config, ConfigError, known_keys, resolve
-from biodream.experiments import ExperimentError, plan_tasks
+from biodream.panels import ExperimentError
+from biodream.scheduling import plan_tasks
 
 
 @dataclass(frozen=True)

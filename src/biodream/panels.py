@@ -1,0 +1,343 @@
+"""The paper's experiments as data: one :class:`Panel` per figure panel.
+
+A panel names a world, its conditions (label → ``--set`` overrides on top of a preset),
+how many realizations and games the paper used, which figure function draws it and what
+the paper reports (``shared/EXPERIMENTS.md``). Running them is :mod:`biodream.experiments`;
+which trainings a run still needs is :mod:`biodream.scheduling`.
+
+Curve panels (Fig 2C-E, 3C, 3D, Pong pixels, 4A) compare conditions over 10 realizations.
+Inspection panels (Fig 1C, 1D, 2A, 2B, 3B, 4B) need one trained realization whose last
+game (and the dream after it) is recorded (``record=[games-1]``); their figures read the
+records.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from biodream.config import Config, resolve
+
+
+class ExperimentError(ValueError):
+    """A panel that cannot be run as asked (unknown name, a run directory in the way)."""
+
+
+CURVE_PLOTS = ("curves", "final_vs_nfut")
+"""Figure functions that compare conditions (these panels also get ``stats.csv``)."""
+INSPECTION_PLOTS = ("perception", "dream_frames", "raster", "planning")
+"""Figure functions that read the records of one trained run."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Panel:
+    """One figure panel of the paper as an experiment."""
+
+    name: str
+    title: str
+    world: str
+    conditions: dict[str, list[str]]
+    """Condition label → ``--set`` overrides (applied on top of the preset)."""
+    realizations: int = 10
+    games: int = 2000
+    plot: str
+    """The figure function that draws it (a key of ``biodream.figures.PLOTS``)."""
+    reports: str
+    """What the paper reports for this panel."""
+    extra: dict[str, Any] = field(default_factory=dict)
+    """Figure options: ``record="last"`` (record the last game), ``ylim``, ``threshold``
+    (reward for the interactions-to-threshold statistic), ``n_frames``, ``xi_index``."""
+
+    @property
+    def inspection(self) -> bool:
+        return self.plot in INSPECTION_PLOTS
+
+
+_NO_DREAM = "phases.n_dreams=0"
+_DREAM = "phases.n_dreams=1"
+_PONG_Y = (-2.0, 1.0)
+_INSPECT_GAMES = 300
+"""Games of an inspection run: well past start_learn = 50, so dreams have happened."""
+
+
+def _curves(name: str, title: str, world: str, reports: str, **fields: Any) -> Panel:
+    extra = {"ylim": _PONG_Y if world.startswith("pong") else None, "threshold": 0.0}
+    extra.update(fields.pop("extra", {}))
+    return Panel(name=name, title=title, world=world, reports=reports, extra=extra, **fields)
+
+
+def _inspect(name: str, title: str, world: str, plot: str, reports: str, **extra: Any) -> Panel:
+    conditions = {
+        "planning": {"planning": [_NO_DREAM, "phases.n_fut=4"]},
+        "perception": {"awake": [_NO_DREAM]},
+    }.get(plot, {"dreaming": [_DREAM]})
+    return Panel(
+        name=name,
+        title=title,
+        world=world,
+        conditions=conditions,
+        realizations=1,
+        games=extra.pop("games", _INSPECT_GAMES),
+        plot=plot,
+        reports=reports,
+        extra={"record": "last", **extra},
+    )
+
+
+_DREAMING_VS_NOT = {"no dreaming": [_NO_DREAM], "dreaming": [_DREAM]}
+_DREAM_VARIANTS = {
+    "no dreaming": [_NO_DREAM],
+    "dreaming": [_DREAM],
+    "reward baseline": [_DREAM, "phases.dream_baseline=0.99"],
+    "reward baseline, scaled": [
+        _DREAM,
+        "phases.dream_baseline=0.99",
+        "phases.dream_baseline_scale=true",
+    ],
+    **{
+        f"{m} short dreams of {k}": [
+            _NO_DREAM,
+            f"phases.dream_branch={m}",
+            f"phases.T_branch={k}",
+        ]
+        for m, k in ((10, 5), (3, 15))
+    },
+    "gated dreams": [_DREAM, "phases.dream_gate=true", "phases.dream_stop_out_of_play=true"],
+    **{
+        f"{n} dreams, own Adam": [f"phases.n_dreams={n}", "agent.dream_adam=true"]
+        for n in (2, 4, 8)
+    },
+}
+"""Issue 15's screening (docs/dreams-that-pay.md): each variant implemented so far, the
+no-dreaming control and the base learner's dream. Branched dreams: m x k = 50 or 45
+imagined steps per game, about one dream's."""
+_DREAM_ONLY_PG = ["agent.learn_awake=false", _DREAM]
+
+PANELS: dict[str, Panel] = {
+    p.name: p
+    for p in [
+        _inspect(
+            "fig1c",
+            "Fig 1C: one frame of the world as the network perceives it",
+            "pong-ram",
+            "perception",
+            "-",
+            games=1,
+        ),
+        _inspect(
+            "fig1d",
+            "Fig 1D: a frame drawn from the model's predicted world state in a dream",
+            "pong-ram",
+            "dream_frames",
+            "dreams look like imperfect Pong",
+            n_frames=1,
+        ),
+        _inspect(
+            "fig2a",
+            "Fig 2A: three consecutive frames reconstructed during a dream",
+            "pong-ram",
+            "dream_frames",
+            "dreams look like imperfect Pong",
+            n_frames=3,
+        ),
+        _inspect(
+            "fig2b",
+            "Fig 2B: spikes of agent and model in one dream; policy and predicted paddle y",
+            "pong-ram",
+            "raster",
+            "the predicted paddle y follows the policy (goes up when p(UP) is high)",
+            xi_index=2,
+        ),
+        _curves(
+            "fig2c",
+            "Fig 2C: Pong (RAM), with vs without dreaming",
+            "pong-ram",
+            "dreaming learns markedly faster: fewer interactions to a good reward",
+            conditions=_DREAMING_VS_NOT,
+            plot="curves",
+        ),
+        _curves(
+            "fig2d",
+            "Fig 2D: policy gradient only during dreams (awake: only the model learns)",
+            "pong-ram",
+            "the agent still learns to win",
+            conditions={"dreaming, no awake policy gradient": _DREAM_ONLY_PG},
+            plot="curves",
+        ),
+        _curves(
+            "fig2e",
+            "Fig 2E: as 2D, the model stops learning after 40 x 5000 interactions",
+            "pong-ram",
+            "the policy stops improving after the freeze",
+            conditions={
+                "dreaming, no awake policy gradient, model frozen": [
+                    *_DREAM_ONLY_PG,
+                    "model.freeze_after=200000",
+                ]
+            },
+            games=4000,
+            plot="curves",
+        ),
+        _inspect(
+            "fig3b",
+            "Fig 3B: a real world variable and the n_fut-step predictions made along it",
+            "pong-ram",
+            "planning",
+            "predictions track the real future",
+        ),
+        _curves(
+            "fig3c",
+            "Fig 3C: planning (n_fut = 1) vs no planning",
+            "pong-ram",
+            "planning learns faster",
+            conditions={
+                "no planning": [_NO_DREAM, "phases.n_fut=0"],
+                "planning n_fut=1": [_NO_DREAM, "phases.n_fut=1"],
+            },
+            plot="curves",
+        ),
+        _curves(
+            "fig3d",
+            "Fig 3D: final reward vs planning horizon n_fut, dreaming as reference",
+            "pong-ram",
+            "planning and dreaming comparable",
+            conditions={
+                **{f"planning n_fut={n}": [_NO_DREAM, f"phases.n_fut={n}"] for n in (1, 2, 4, 8)},
+                "dreaming": [_DREAM, "phases.n_fut=0"],
+            },
+            plot="final_vs_nfut",
+        ),
+        _curves(
+            "pong-pixels",
+            "Pong from pixels (random projection, D = 4), with vs without dreaming",
+            "pong-pixels",
+            "results comparable to Fig 2C",
+            conditions=_DREAMING_VS_NOT,
+            plot="curves",
+        ),
+        _curves(
+            "fig4a",
+            "Fig 4A: Boxing from pixels (autoencoder, D = 36): none vs dreaming vs planning",
+            "boxing-pixels",
+            "dreaming improves reward and sample efficiency",
+            conditions={
+                "no dreaming": [_NO_DREAM, "phases.n_fut=0"],
+                "dreaming": [_DREAM, "phases.n_fut=0"],
+                "planning n_fut=1": [_NO_DREAM, "phases.n_fut=1"],
+            },
+            plot="curves",
+        ),
+        _curves(
+            "dream-variants",
+            "Issue 15 screening: variants of dreaming vs no dreaming (Pong RAM, 1000 games)",
+            "pong-ram",
+            "- (pre-registered: a variant is selected when its mean AUC shift over "
+            "no dreaming is > 0.1)",
+            conditions=_DREAM_VARIANTS,
+            games=1000,
+            plot="curves",
+        ),
+        _inspect(
+            "fig4b",
+            "Fig 4B: three real Boxing frames (top), three decoded from a dream (bottom)",
+            "boxing-pixels",
+            "dream_frames",
+            "dreams resemble Boxing",
+            n_frames=3,
+        ),
+    ]
+}
+"""Every panel of ``shared/EXPERIMENTS.md``, by name."""
+
+
+def get_panel(name: str) -> Panel:
+    try:
+        return PANELS[name]
+    except KeyError:
+        raise ExperimentError(
+            f"unknown panel {name!r} (valid: {', '.join(PANELS)}; see `biodream list`)"
+        ) from None
+
+
+def select_conditions(
+    panels: Sequence[Panel], only: Sequence[str] = (), skip: Sequence[str] = ()
+) -> list[Panel]:
+    """``panels`` with only the conditions named in ``only`` (all if empty) and none of
+    ``skip`` (labels or their slugs); a panel left without conditions is dropped. A name
+    that matches no condition of any panel raises :class:`ExperimentError`."""
+    known = {n for p in panels for label in p.conditions for n in (label, slug(label))}
+    unknown = [n for n in [*only, *skip] if n not in known]
+    if unknown:
+        valid = ", ".join(dict.fromkeys(slug(lb) for p in panels for lb in p.conditions))
+        raise ExperimentError(f"no condition {unknown[0]!r} in these panels (valid: {valid})")
+
+    def keep(label: str) -> bool:
+        names = {label, slug(label)}
+        return (not only or bool(names & set(only))) and not names & set(skip)
+
+    out = []
+    for p in panels:
+        conditions = {k: v for k, v in p.conditions.items() if keep(k)}
+        if conditions:
+            out.append(p if conditions == p.conditions else replace(p, conditions=conditions))
+    return out
+
+
+def slug(label: str) -> str:
+    """A condition label as a directory name: ``"planning n_fut=1"`` → ``planning-n-fut-1``."""
+    return re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-") or "run"
+
+
+def condition_dirs(panel: Panel, out: Path) -> dict[str, Path]:
+    """Condition label → its run directory under ``out``."""
+    return {label: Path(out) / slug(label) for label in panel.conditions}
+
+
+def condition_config(
+    panel: Panel,
+    label: str,
+    realizations: int | None = None,
+    games: int | None = None,
+    preset: str = "authors",
+    extra_overrides: Sequence[str] = (),
+    device: str = "cpu",
+) -> Config:
+    """The :class:`Config` one condition of a panel runs with."""
+    n_games = panel.games if games is None else games
+    overrides = list(panel.conditions[label])
+    if panel.extra.get("record") == "last":
+        overrides.append(f"record=[{max(n_games - 1, 0)}]")
+    overrides += list(extra_overrides)
+    return resolve(
+        preset,
+        overrides,
+        world=panel.world,
+        realizations=panel.realizations if realizations is None else realizations,
+        games=n_games,
+        device=device,
+    )
+
+
+def list_panels() -> str:
+    """An aligned text table of every panel, for ``biodream list``."""
+    head = ["panel", "world", "runs", "conditions", "paper reports"]
+    rows = [
+        [
+            p.name,
+            p.world,
+            f"{len(p.conditions)} x {p.realizations} x {p.games} games",
+            " | ".join(p.conditions),
+            p.reports,
+        ]
+        for p in PANELS.values()
+    ]
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head) - 1)]
+    lines = [
+        "  ".join([*(c.ljust(w) for c, w in zip(r[:-1], widths, strict=True)), r[-1]]).rstrip()
+        for r in [head, *rows]
+    ]
+    lines.insert(1, "-" * len(lines[0]))
+    return "\n".join(lines)

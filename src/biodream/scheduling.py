@@ -1,0 +1,249 @@
+"""Which trainings a set of conditions still needs, and how they run.
+
+A condition's run directory is skipped when it holds a finished run of the same config,
+resumed when unfinished, refused when its config differs; a condition is split into
+``part<k>/`` runs (``realization_offset`` = k) when there are more jobs than conditions;
+a finished run of another panel with the same config is copied instead of trained again.
+Used by :mod:`biodream.experiments` (panels) and :mod:`biodream.sweep` (grids).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from biodream import parallel
+from biodream.config import Config, load_config
+from biodream.panels import PANELS, ExperimentError
+from biodream.runs import LOCK, lock_run, run_finished
+
+# --------------------------------------------------------------------------- run directories
+
+_IGNORED = ("device", "checkpoint_every")
+"""Config fields that do not change what a run computes (skip checks ignore them)."""
+
+
+def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict) and k != "world_options":
+            out.update(_flat(v, prefix + k + "."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def config_differences(
+    saved: Config, wanted: Config, ignore: Sequence[str] = _IGNORED
+) -> list[str]:
+    """``key: saved -> wanted`` for every field that differs (except those in ``ignore``)."""
+    a, b = _flat(saved.model_dump(mode="json")), _flat(wanted.model_dump(mode="json"))
+    return [
+        f"{k}: {a.get(k)!r} -> {b.get(k)!r}"
+        for k in sorted(set(a) | set(b))
+        if k not in ignore and a.get(k) != b.get(k)
+    ]
+
+
+def _check_same(run_dir: Path, wanted: Config, done: bool) -> None:
+    """A finished run may have used another device; one to resume must match exactly."""
+    saved = load_config(str(run_dir / "config.json"))
+    diffs = config_differences(saved, wanted, _IGNORED if done else ())
+    if diffs:
+        shown = "; ".join(diffs[:4]) + (f"; ... ({len(diffs)} in all)" if len(diffs) > 4 else "")
+        raise ExperimentError(
+            f"{run_dir} holds a run with another config ({shown}); "
+            "delete that directory or choose another --out"
+        )
+
+
+def _piece(cfg: Config, offset: int, realizations: int) -> Config:
+    return cfg.model_copy(update={"realization_offset": offset, "realizations": realizations})
+
+
+def _split(cfg: Config, n_parts: int) -> list[Config]:
+    """Realizations 0..R-1 in ``n_parts`` contiguous pieces (``realization_offset``)."""
+    R, n = cfg.realizations, max(1, min(n_parts, cfg.realizations))
+    bounds = [cfg.realization_offset + (R * i) // n for i in range(n + 1)]
+    return [_piece(cfg, a, b - a) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def condition_tasks(cfg: Config, cond_dir: Path, n_parts: int = 1) -> list[tuple[Config, Path]]:
+    """The (config, directory) trainings still needed for one condition.
+
+    A directory whose ``config.json`` equals the one wanted and that holds ``DONE`` is
+    skipped; one without ``DONE`` is trained again (``train`` resumes or restarts it); one
+    whose config differs raises :class:`ExperimentError`.  An existing split into
+    ``part<k>/`` is kept whatever ``n_parts`` says, so a rerun never mixes layouts.
+    """
+    cond_dir = Path(cond_dir)
+    existing = sorted(cond_dir.glob("part*/config.json"))
+    if (cond_dir / "config.json").exists() or not existing:
+        pieces = [cfg] if (cond_dir / "config.json").exists() else _split(cfg, n_parts)
+    else:
+        saved = [load_config(str(p)) for p in existing]
+        spans = sorted((c.realization_offset, c.realizations) for c in saved)
+        lo, hi = cfg.realization_offset, cfg.realization_offset + cfg.realizations
+        covered = [o + k for o, m in spans for k in range(m)]
+        if len(set(covered)) != len(covered) or not set(covered) <= set(range(lo, hi)):
+            raise ExperimentError(
+                f"{cond_dir} holds parts for realizations {sorted(covered)}, not {lo}..{hi - 1}; "
+                "delete that directory or choose another --out"
+            )
+        # parts not started yet (no config.json) fill the gaps between the saved ones
+        bounds = [lo, *(b for o, m in spans for b in (o, o + m)), hi]
+        gaps = [(a, b - a) for a, b in zip(bounds[::2], bounds[1::2], strict=True) if b > a]
+        pieces = [_piece(cfg, o, m) for o, m in spans] + [
+            p for o, m in gaps for p in _split(_piece(cfg, o, m), n_parts)
+        ]
+        pieces.sort(key=lambda c: c.realization_offset)
+    if len(pieces) == 1 and not existing:
+        planned = [(cfg, cond_dir)]
+    else:
+        planned = [(c, cond_dir / f"part{c.realization_offset}") for c in pieces]
+    todo = []
+    for c, d in planned:
+        if (d / "config.json").exists():
+            done = run_finished(d)
+            _check_same(d, c, done)
+            if done:
+                continue
+        todo.append((c, d))
+    return todo
+
+
+# --------------------------------------------------------------------------- training
+
+
+def _train(cfg: Config, out_dir: Path, progress: bool, log_dir: Path | None = None) -> Path:
+    """Train one (part of a) condition in this process; an unfinished directory is resumed."""
+    return parallel.train_one(cfg, out_dir, progress, log_dir)
+
+
+def execute_tasks(
+    tasks: list[tuple[Config, Path]],
+    jobs: int,
+    progress: bool,
+    backend: str = "local",
+    address: str | None = None,
+    tensorboard: Path | None = None,
+) -> None:
+    """Serial local trainings go through :func:`_train`; the others through
+    :func:`biodream.parallel.run_tasks` (worker processes or Ray tasks)."""
+    try:
+        if backend == "local" and (jobs <= 1 or len(tasks) <= 1):
+            logs = parallel.log_dirs(tasks, tensorboard)
+            for (cfg, d), log in zip(tasks, logs, strict=True):
+                _train(cfg, d, progress, log)
+        else:
+            parallel.run_tasks(tasks, jobs, progress, backend, address, tensorboard)
+    except parallel.TaskError as err:
+        raise ExperimentError(str(err)) from err
+
+
+def plan_tasks(
+    configs: dict[str, Config], dirs: dict[str, Path], jobs: int = 1, n_parts: int | None = None
+) -> tuple[list[tuple[Config, Path]], int]:
+    """The trainings still needed for the conditions ``configs`` (label → config) in
+    ``dirs`` (label → directory), and how many conditions are already done.
+
+    With more ``jobs`` than conditions still to train, each one's realizations are split
+    into ``part<k>/`` runs so that every job has work (see :func:`condition_tasks`);
+    ``n_parts`` fixes the split instead.
+    """
+    pending = pending_conditions(configs, dirs)
+    if n_parts is None:
+        n_parts = math.ceil(jobs / len(pending)) if pending else 1
+    tasks = [t for label in pending for t in condition_tasks(configs[label], dirs[label], n_parts)]
+    return tasks, len(configs) - len(pending)
+
+
+def pending_conditions(configs: dict[str, Config], dirs: dict[str, Path]) -> list[str]:
+    """Labels of the conditions that still need training."""
+    return [label for label in configs if condition_tasks(configs[label], dirs[label])]
+
+
+# --------------------------------------------------------------------------- shared runs
+
+
+def run_key(cfg: Config) -> str:
+    """What a run computes, as text: two configs with the same key give the same numbers."""
+    flat = _flat(cfg.model_dump(mode="json"))
+    return json.dumps({k: v for k, v in flat.items() if k not in _IGNORED}, sort_keys=True)
+
+
+def finished_runs(root: Path) -> dict[str, Path]:
+    """Key → directory of every finished single-directory run in ``root/<panel>/<cond>/``
+    (``<panel>`` a name of :data:`PANELS`)."""
+    found: dict[str, Path] = {}
+    dones = sorted(d for name in PANELS for d in (Path(root) / name).glob("*/DONE"))
+    for done in dones:
+        if done.parent.name.startswith(".") or not run_finished(done.parent):
+            continue  # a copy in progress (see copy_run), or a DONE the run does not back
+        try:
+            found.setdefault(run_key(load_config(str(done.parent / "config.json"))), done.parent)
+        except (OSError, ValueError):
+            continue  # not a run this version can read: never reused
+    return found
+
+
+def copy_run(src: Path, dst: Path) -> None:
+    """Copy the finished run ``src`` into ``dst`` (absent, or an unfinished run of the same
+    config), noting where it came from in ``dst/REUSED``. Atomic: the copy is made in the
+    hidden sibling ``.<dst>.copy-<pid>`` and renamed, so a kill leaves ``dst`` as it was
+    (a rerun copies again and removes the leftovers of dead processes). ``dst`` is locked
+    while it is replaced."""
+    src, dst = Path(src), Path(dst)
+    _remove_dead_copies(dst)
+    tmp = dst.with_name(f".{dst.name}.copy-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    shutil.copytree(src, tmp, ignore=shutil.ignore_patterns(LOCK))
+    (tmp / "REUSED").write_text(f"copied from {src.resolve()}\n")
+    if not dst.exists():
+        os.rename(tmp, dst)
+        return
+    old = dst.with_name(f".{dst.name}.old-{os.getpid()}")
+    try:
+        with lock_run(dst):  # no training writes it meanwhile
+            os.rename(dst, old)
+            os.rename(tmp, dst)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)  # left only when dst could not be replaced
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _remove_dead_copies(dst: Path) -> None:
+    """Leftovers of :func:`copy_run` in processes that died (killed mid-copy)."""
+    for p in dst.parent.glob(f".{dst.name}.*-*"):
+        kind, _, pid = p.name[len(dst.name) + 2 :].partition("-")
+        if kind in ("copy", "old") and pid.isdigit() and not parallel.process_alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def reuse_finished(
+    configs: dict[str, Config], dirs: dict[str, Path], finished: dict[str, Path], progress: bool
+) -> None:
+    """Fill each condition directory that holds no finished run with a copy of an identical
+    finished run of another panel (Fig 3C's "no planning" is Fig 2C's "no dreaming")."""
+    for label, cfg in configs.items():
+        d, src = dirs[label], finished.get(run_key(cfg))
+        if src is None or src.resolve() == d.resolve() or run_finished(d):
+            continue
+        if any(d.glob("part*/config.json")):
+            continue  # a split run in progress: keep its layout
+        if (d / "config.json").exists():
+            _check_same(d, cfg, done=False)
+        copy_run(src, d)
+        if progress:
+            print(f"{label}: same config as {src}, copied (not trained again)", flush=True)
+
+
+def training_cost(cfg: Config) -> float:
+    """Rough relative cost of a training, to start the longest first."""
+    ph = cfg.phases
+    return cfg.games * cfg.realizations * (1 + 0.2 * ph.n_dreams + (0.2 if ph.n_fut else 0))
