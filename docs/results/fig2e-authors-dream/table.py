@@ -1,6 +1,6 @@
 import numpy as np, sys
 from biodream import stats
-for name, p in [("SPEC dream", "docs/results/fig2e/dreaming-no-awake-policy-gradient-model-frozen"), ("authors' dream", "docs/results/fig2e-authors-dream-partial/dreaming-no-awake-policy-gradient-model-frozen")]:
+for name, p in [("SPEC dream", "docs/results/fig2e/dreaming-no-awake-policy-gradient-model-frozen"), ("authors' dream", "docs/results/fig2e-authors-dream/dreaming-no-awake-policy-gradient-model-frozen")]:
     m = stats.load_metrics(p)
     r, e, d = m.reward, m.columns["entropy"], m.columns["dream_return"]
     print(name, "games", m.n_games)
@@ -12,3 +12,11 @@ for name, p in [("SPEC dream", "docs/results/fig2e/dreaming-no-awake-policy-grad
     from scipy.stats import wilcoxon
     if m.n_games >= 2250:
         print("  worse after freeze:", int((after < before).sum()), "of", len(after), " wilcoxon p", wilcoxon(before, after).pvalue)
+
+# AUC (mean of 50-game blocks, games 50-4000), SPEC dream vs authors' dream
+runs = {
+    "SPEC dream": "docs/results/fig2e/dreaming-no-awake-policy-gradient-model-frozen",
+    "authors' dream": "docs/results/fig2e-authors-dream/dreaming-no-awake-policy-gradient-model-frozen",
+}
+table = stats.summarize(runs)
+print(stats.format_table(table))
