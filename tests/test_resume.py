@@ -185,6 +185,11 @@ def test_ctrl_c_stops_after_the_game_with_a_checkpoint_and_resumes(tmp_path, bas
     timing = json.loads((d / "timing.json").read_text())  # the wall time of both sessions
     assert timing["games"] == GAMES and timing["sessions"] == 2 and timing["from_game"] == 0
     assert timing["seconds"] > first["seconds"]
+    # the stretches between checkpoints cover games 0..GAMES once, across both sessions
+    spans = [(g, n) for g, n, sec in timing["blocks"]]
+    assert sum(n for _, n in spans) == GAMES and spans[0][0] == 0
+    assert all(a + n == b for (a, n), (b, _) in zip(spans[:-1], spans[1:], strict=True))
+    assert all(sec > 0 for *_, sec in timing["blocks"])
 
 
 # --------------------------------------------------------------------------- checkpoints

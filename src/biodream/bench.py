@@ -250,3 +250,68 @@ def run_bench(
                 + f"; total {tot:.2f} s"
             )
     return "\n".join(lines)
+
+
+def live_trend(run_dir: Path) -> list[tuple[int, int, float]]:
+    """(first game, games, seconds per game) of each stretch between checkpoints of a run,
+    from its ``timing.json`` (empty for runs made before it held ``blocks``)."""
+    path = Path(run_dir) / "timing.json"
+    try:
+        blocks = json.loads(path.read_text()).get("blocks", [])
+    except (OSError, ValueError):
+        return []
+    return [(int(g), int(n), float(s) / n) for g, n, s in blocks if n > 0]
+
+
+def trend(run_dir: Path, games: int = 6, early: int = 100) -> dict[str, float]:
+    """Seconds per batch-game of the run's config from two states, in this process:
+    ``early``, fresh weights playing game ``early`` on (agent learning on, past
+    ``start_learn``), and ``late``, the state of the run's checkpoint. The two alternate
+    game by game (ABAB...), so that a change in the host's speed hits both alike; medians."""
+    from .runs import RunDir, read_config
+    from .training import load_checkpoint
+
+    run_dir = Path(run_dir)
+    cfg = read_config(run_dir)
+    late = build_system(cfg)
+    g_late = load_checkpoint(RunDir(run_dir, cfg), late)
+    fresh = build_system(cfg)
+    g_early = max(early, cfg.agent.start_learn)
+    times: dict[str, list[float]] = {"early": [], "late": []}
+    for i in range(games + 1):
+        for name, system, g in (("early", fresh, g_early), ("late", late, g_late)):
+            t = time.perf_counter()
+            play_game(system, g + i)
+            if i:  # the first game of each warms up (compiles)
+                times[name].append(time.perf_counter() - t)
+    return {
+        "early_game": g_early,
+        "late_game": g_late,
+        "early": float(np.median(times["early"])),
+        "late": float(np.median(times["late"])),
+    }
+
+
+def format_trend(run_dir: Path, games: int = 6) -> str:
+    """The text ``biodream bench --trend RUN_DIR`` prints."""
+    lines = [f"time per game over the run {run_dir}:"]
+    blocks = live_trend(run_dir)
+    if blocks:
+        lines.append("  as it ran (timing.json, seconds per batch-game between checkpoints):")
+        lines.append("    " + "  ".join(f"{g}-{g + n - 1}: {s:.3f}" for g, n, s in blocks))
+    else:
+        lines.append("  as it ran: no per-checkpoint times in timing.json (an older run)")
+    t = trend(run_dir, games)
+    ratio = t["late"] / t["early"]
+    lines.append(
+        f"  measured now, alternating in one process: game {t['early_game']} from fresh weights "
+        f"{t['early']:.3f} s, game {t['late_game']} from the checkpoint {t['late']:.3f} s "
+        f"(ratio {ratio:.2f})"
+    )
+    return "\n".join(lines)
+
+
+def estimate(B: int = 15, games: int = 3, n_dreams: int = 1, jobs: int = 2) -> float:
+    """Seconds per realization-game at batch B (one process, one thread), to estimate a
+    condition of R realizations x G games on ``jobs`` cores as R * G * t / jobs."""
+    return time_per_game("pong-ram", B, [f"phases.n_dreams={n_dreams}"], games, "cpu", "float32")

@@ -364,24 +364,34 @@ def _play_games(run: RunDir, sys: System, progress, resume, on_rows, trust_pickl
 
 class TrainingClock:
     """``timing.json``: the wall-clock seconds spent training games ``from_game`` to
-    ``games`` (the last checkpoint), summed over the sessions of a resumed run.
+    ``games`` (the last checkpoint), summed over the sessions of a resumed run, and
+    ``blocks``: [first game, games, seconds] of each stretch between two checkpoints, so that
+    a run's time per game can be followed over the run (``biodream bench --trend``).
     ``from_game`` is 0 unless the run began before this file existed."""
 
     def __init__(self, path: Path, start: int):
         self.path, self.t0 = path, time.perf_counter()
         self.before, self.sessions, self.from_game = 0.0, 1, start
+        self.blocks: list[list[float]] = []
+        self.last_game, self.last_t = start, self.t0
         if start > 0 and path.exists():
             try:
                 saved = json.loads(path.read_text())
                 self.before, self.sessions = float(saved["seconds"]), int(saved["sessions"]) + 1
                 self.from_game = int(saved.get("from_game", 0))
+                self.blocks = [b for b in saved.get("blocks", []) if b[0] + b[1] <= start]
             except (ValueError, KeyError, TypeError):
                 pass  # for people only: a damaged file restarts the count from ``start``
 
     def write(self, games: int) -> None:
-        seconds = self.before + time.perf_counter() - self.t0
+        now = time.perf_counter()
+        if games > self.last_game:
+            span = [self.last_game, games - self.last_game, round(now - self.last_t, 2)]
+            self.blocks.append(span)
+        self.last_game, self.last_t = games, now
+        seconds = self.before + now - self.t0
         saved = {"seconds": round(seconds, 1), "games": games, "from_game": self.from_game}
-        text = json.dumps({**saved, "sessions": self.sessions})
+        text = json.dumps({**saved, "sessions": self.sessions, "blocks": self.blocks})
         atomic_write_text(self.path, text + "\n")
 
 
