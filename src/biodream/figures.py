@@ -361,7 +361,7 @@ def plot_planning(panel: Panel, run_dir: Path) -> list[Path]:
         raise FigureError(f"{d}: the game record has no plans (run with phases.n_fut > 0)")
     world = _world_or_none(cfg)
     xi, pt, pxi = rec["xi"][:, 0, :], rec["plan.t"], rec["plan.xi"][:, 0]
-    ks = panel.extra.get("xi_indices", range(min(xi.shape[1], 4)))
+    ks = range(min(xi.shape[1], 4))
     fig, axes = plt.subplots(
         len(ks), 1, figsize=(7, 1.8 * len(ks)), sharex=True, squeeze=False, layout="constrained"
     )

@@ -19,6 +19,33 @@ from .phases import System, awake, dream
 from .recording import Recorder
 from .runs import RunError, read_config
 from .training import build_system, load_weights
+from .worlds import make_world
+from .worlds.base import WorldSpec
+
+
+def trained_realization(
+    run_dir: Path | str, realization: int
+) -> tuple[Config, int, dict[str, torch.Tensor], WorldSpec]:
+    """The config of the run in ``run_dir``, the batch index of its realization
+    ``realization`` (counted as the run counts them, from ``realization_offset``), the trained
+    weights (``weights.safetensors``, all realizations) and the world's spec. A missing
+    directory, realization or weights file is a :class:`RunError` (one line)."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise RunError(f"{run_dir}: no such run directory")
+    cfg = read_config(run_dir)
+    lo = cfg.realization_offset
+    if not lo <= realization < lo + cfg.realizations:
+        raise RunError(
+            f"realization {realization} not in this run ({lo}..{lo + cfg.realizations - 1})"
+        )
+    path = run_dir / "weights.safetensors"
+    if not path.exists():
+        raise RunError(f"{run_dir}: no trained weights (weights.safetensors): train it first")
+    world = make_world(cfg.world, 0, **cfg.world_options)
+    spec = world.spec
+    world.close()
+    return cfg, realization - lo, load_weights(path), spec
 
 
 def _trained_tensors(run_dir: Path) -> tuple[dict[str, torch.Tensor], str]:

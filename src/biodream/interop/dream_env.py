@@ -31,29 +31,12 @@ gym = need("gymnasium", "dev")
 
 def load_world_model(run_dir: Path | str, realization: int = 0, device: str = "cpu"):
     """(cfg, spec, WorldModel with the trained weights of one realization, ξ_min, ξ_max)."""
-    from ..networks import WorldModel
+    from ..networks import STATE_TENSORS, WorldModel
     from ..phases import INIT, Streams
-    from ..runs import read_config
-    from ..training import STATE_TENSORS, load_weights
-    from ..worlds import make_world
+    from ..watch import trained_realization
 
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise InteropError(f"{run_dir}: no such run directory")
-    cfg = read_config(run_dir)
-    lo = cfg.realization_offset
-    if not lo <= realization < lo + cfg.realizations:
-        raise InteropError(
-            f"realization {realization} not in this run ({lo}..{lo + cfg.realizations - 1})"
-        )
-    b = realization - lo
-    path = run_dir / "weights.safetensors"
-    if not path.exists():
-        raise InteropError(f"{run_dir}: no trained weights (weights.safetensors): train it first")
-    t = load_weights(path)
-    world = make_world(cfg.world, 0, **cfg.world_options)
-    spec = world.spec
-    world.close()
+    cfg, b, t, spec = trained_realization(run_dir, realization)
+    path = Path(run_dir) / "weights.safetensors"
     mcfg = cfg.model.model_copy(update={"kernel": "torch"})  # no torch.compile: never learns
     dtype = getattr(torch, cfg.dtype)
     rngs = Streams(cfg.seed, [realization]).rngs(INIT, 1)

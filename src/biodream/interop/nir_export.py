@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import InteropError, need
+from . import need
 
 MODULES = ("agent", "model")
 
@@ -112,27 +112,10 @@ def module_graph(kind: str, c, W, W_in, readouts: dict, input_name: str, world: 
 
 def export_graphs(run_dir: Path | str, realization: int = 0) -> dict:
     """{module: NIR graph} of one realization of a trained run."""
-    from ..runs import read_config
-    from ..training import load_weights
-    from ..worlds import make_world
+    from ..watch import trained_realization
 
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise InteropError(f"{run_dir}: no such run directory")
-    cfg = read_config(run_dir)
-    lo = cfg.realization_offset
-    if not lo <= realization < lo + cfg.realizations:
-        raise InteropError(
-            f"realization {realization} not in this run ({lo}..{lo + cfg.realizations - 1})"
-        )
-    b = realization - lo
-    path = run_dir / "weights.safetensors"
-    if not path.exists():
-        raise InteropError(f"{run_dir}: no trained weights (weights.safetensors): train it first")
-    t = {k: v[b].double().numpy() for k, v in load_weights(path).items()}
-    w = make_world(cfg.world, 0, **cfg.world_options)
-    spec = w.spec
-    w.close()
+    cfg, b, weights, spec = trained_realization(run_dir, realization)
+    t = {k: v[b].double().numpy() for k, v in weights.items()}
     world = {
         "name": cfg.world,
         "xi_names": list(spec.xi_names),

@@ -23,7 +23,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from biodream.worlds.base import World, WorldError, WorldSpec
+from biodream.worlds.base import CALIBRATION_SEED, World, WorldError, WorldSpec
 from biodream.worlds.encoders import (
     ARCHS,
     AutoencoderEncoder,
@@ -37,8 +37,6 @@ FRAMESKIP = 4
 STICKY = 0.25
 HEIGHT, WIDTH = 210, 160
 N_PIXELS = HEIGHT * WIDTH
-CALIBRATION_SEED = 12345
-"""Env seed of the random-policy rollouts that fix a world's ξ scaling (same for all runs)."""
 
 _GAMES = {"pong": "pong", "boxing": "boxing"}
 _STATE_MAGIC = b"BDALE1"
@@ -66,6 +64,15 @@ def make_ale(game: str, seed: int, sticky: float = STICKY):
     )
     env.reset(seed=int(seed))
     return env
+
+
+def act_frames(ale, ale_action, frames: int = FRAMESKIP) -> float:
+    """One agent step in the emulator: ``ale_action`` repeated for ``frames`` frames (the
+    frameskip); returns the summed reward."""
+    reward = 0.0
+    for _ in range(frames):
+        reward += ale.act(ale_action)
+    return reward
 
 
 class AtariWorld(World):
@@ -99,10 +106,7 @@ class AtariWorld(World):
         """ξ (D,) float64 read off the emulator's current RAM / screen."""
 
     def _act(self, ale_action) -> float:
-        reward = 0.0
-        for _ in range(self._frameskip):
-            reward += self._ale.act(ale_action)
-        return reward
+        return act_frames(self._ale, ale_action, self._frameskip)
 
     def _after_reset(self) -> np.ndarray:
         for _ in range(self.reset_noops):
@@ -264,12 +268,9 @@ def _pong_pixel_calibration(dim: int, projection_seed: int, n_steps: int = 400, 
     rng = np.random.default_rng(CALIBRATION_SEED)
     gray = np.empty((HEIGHT, WIDTH), np.uint8)
     bits = np.empty((n_steps, N_PIXELS), bool)
-    for _ in range(FRAMESKIP):  # PongPixels.reset_noops
-        ale.act(minimal[0])
+    act_frames(ale, minimal[0])  # PongPixels.reset_noops
     for t in range(n_steps):
-        a = minimal[PONG_ACTIONS[rng.integers(len(PONG_ACTIONS))][1]]
-        for _ in range(FRAMESKIP):
-            ale.act(a)
+        act_frames(ale, minimal[PONG_ACTIONS[rng.integers(len(PONG_ACTIONS))][1]])
         ale.getScreenGrayscale(gray)
         bits[t] = gray.ravel() > PONG_THRESHOLD
     env.close()

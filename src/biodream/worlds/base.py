@@ -14,6 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+CALIBRATION_SEED = 12345
+"""Seed of the separate env a world's ξ scaling is calibrated in (random policy), the same
+for every run, so that every realization sees ξ_in on the same scale."""
+
 
 class WorldError(ValueError):
     """A world that cannot be made (unknown name, bad option, missing file)."""
@@ -76,12 +80,17 @@ class World(ABC):
     def frame(self) -> np.ndarray:
         """The current real frame as uint8 (H, W) or (H, W, 3)."""
 
+    def draw_bounds(self, D: int) -> tuple[np.ndarray, np.ndarray]:
+        """The range of ξ that :meth:`draw`'s bars span: the spec's bounds, else [0, 1]."""
+        lo = self.spec.xi_low if self.spec.xi_low is not None else np.zeros(D)
+        hi = self.spec.xi_high if self.spec.xi_high is not None else np.ones(D)
+        return lo, hi
+
     def draw(self, xi: np.ndarray) -> np.ndarray:
         """A frame drawn from a world state ξ (used to watch dreams). Default: a bar chart."""
         D = len(xi)
         img = np.zeros((64, 8 * D), np.uint8)
-        lo = self.spec.xi_low if self.spec.xi_low is not None else np.zeros(D)
-        hi = self.spec.xi_high if self.spec.xi_high is not None else np.ones(D)
+        lo, hi = self.draw_bounds(D)
         frac = np.clip((np.asarray(xi) - lo) / np.maximum(hi - lo, 1e-9), 0, 1)
         for k in range(D):
             img[64 - int(frac[k] * 63) - 1 :, 8 * k + 1 : 8 * k + 7] = 255

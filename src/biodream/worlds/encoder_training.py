@@ -46,7 +46,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from biodream.worlds.atari import FRAMESKIP, STICKY, game_of, make_ale
+from biodream.worlds.atari import FRAMESKIP, STICKY, act_frames, game_of, make_ale
 from biodream.worlds.base import World, WorldError
 from biodream.worlds.encoders import (
     ARCHS,
@@ -99,9 +99,7 @@ def collect_frames(
         ale, actions = env.ale, env.ale.getMinimalActionSet()
         out = np.empty((n_frames, 210, 160), np.uint8)
         for i in range(n_frames):
-            act = actions[pick(len(actions))]
-            for _ in range(FRAMESKIP):
-                ale.act(act)
+            act_frames(ale, actions[pick(len(actions))])
             ale.getScreenGrayscale(out[i])
             if ale.game_over():
                 ale.reset_game()

@@ -13,7 +13,13 @@ import pickle
 
 import numpy as np
 
-from biodream.worlds.base import UntrustedState, World, WorldError, WorldSpec
+from biodream.worlds.base import (
+    CALIBRATION_SEED,
+    UntrustedState,
+    World,
+    WorldError,
+    WorldSpec,
+)
 from biodream.worlds.encoders import (
     AutoencoderEncoder,
     Encoder,
@@ -22,7 +28,6 @@ from biodream.worlds.encoders import (
     load_encoder,
 )
 
-CALIBRATION_SEED = 12345
 CALIBRATION_STEPS = 1000
 FINITE = 1e6
 """Box bounds with |bound| at or above this count as infinite (many envs put float32 max)."""
@@ -215,15 +220,9 @@ class GymWorld(World):
             return img
         return self.draw(self._xi)
 
-    def draw(self, xi: np.ndarray) -> np.ndarray:
-        lo = self.spec.xi_offset
-        hi = self.spec.xi_offset + self.spec.xi_scale
-        D = len(xi)
-        img = np.zeros((64, 8 * D), np.uint8)
-        frac = np.clip((np.asarray(xi) - lo) / (hi - lo), 0, 1)
-        for k in range(D):
-            img[64 - int(frac[k] * 63) - 1 :, 8 * k + 1 : 8 * k + 7] = 255
-        return img
+    def draw_bounds(self, D: int) -> tuple[np.ndarray, np.ndarray]:
+        """Bars over the calibrated range of ξ (offset .. offset + scale)."""
+        return self.spec.xi_offset, self.spec.xi_offset + self.spec.xi_scale
 
     trust_pickle = False
     """Save (and load) the env pickled where plain data cannot hold it: trusted runs only."""
