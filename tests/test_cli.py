@@ -11,6 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from biodream import cli
+from biodream import config as C
+
 TINY = ["--preset", "debug", "--no-progress"]
 _SCRIPT = Path(sys.executable).with_name("biodream")
 BIODREAM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "biodream.cli"]
@@ -62,6 +65,76 @@ def test_help_documents_every_option():
         "--dream-init",
     ):
         assert opt in p.stdout, opt
+
+
+EQUIVALENT_SETS = [
+    (
+        "--games 3 --dreams 0 --plan 4 --no-awake-learning --freeze-model-after 100 --record 1,2 "
+        "--stochastic -B 2 --seed 5 --dtype float64 --preset debug",
+        "debug",
+        "games=3 phases.n_dreams=0 phases.n_fut=4 agent.learn_awake=false "
+        "model.freeze_after=100 record=[1,2] agent.stochastic=true model.stochastic=true "
+        "realizations=2 seed=5 dtype=float64",
+    ),
+    (
+        "--dream-init start --start-learn 7 --no-dream-learning --online-agent "
+        "--checkpoint-every 3 --realizations 4",
+        "authors",
+        "phases.dream_init=start agent.start_learn=7 agent.learn_dream=false agent_fast=false "
+        "checkpoint_every=3 realizations=4",
+    ),
+    ("", "authors", ""),
+    ("--preset paper --record= --games 0", "paper", "record=[] games=0"),
+    # --set comes after the flags, so it wins
+    ("--games 3 --set games=9 --plan 2 --set phases.n_fut=1", "authors", "games=9 phases.n_fut=1"),
+    (
+        "--world gym:CartPole-v1 --device cpu --dreams 2",
+        "authors",
+        "world=gym:CartPole-v1 device=cpu phases.n_dreams=2",
+    ),  # fmt: skip
+]
+
+
+@pytest.mark.parametrize("flags,preset,sets", EQUIVALENT_SETS)
+def test_train_flags_make_the_config_of_their_set_overrides(flags, preset, sets):
+    args = cli.build_parser().parse_args(["train", *flags.split()])
+    assert cli._make_config(args) == C.resolve(preset, sets.split())
+
+
+def _help_entries(text: str) -> dict[str, str]:
+    """Each option of a --help text -> its whole entry (wrapped lines joined)."""
+    entries: dict[str, str] = {}
+    name = None
+    for line in text.splitlines():
+        if line.startswith("  -"):
+            name = line.split()[0].rstrip(",")
+            entries[name] = line
+        elif name and line.startswith("    "):
+            entries[name] += " " + line.strip()
+        else:
+            name = None
+    return entries
+
+
+def test_config_flags_are_config_keys_with_the_fields_description():
+    keys = set(C.known_keys())
+    assert all(cli.field_info(k).description for k in keys)  # `biodream params` explains each
+    entries = _help_entries(run("train", "--help").stdout)
+
+    def squash(text):  # help wraps lines, also at hyphens
+        return "".join(text.split())
+
+    presets = {name: C.resolve(name) for name in C.PRESETS}
+    for f in cli.CONFIG_FLAGS:
+        assert set(f.keys) <= keys, f.flag
+        entry = entries[f.flag]
+        assert squash(cli.field_info(f.keys[0]).description) in squash(entry), f.flag
+        assert all(k in squash(entry) for k in f.keys), f.flag
+        if f.short:
+            assert f.short in entry
+        values = {name: [cli._get(cfg, k) for k in f.keys] for name, cfg in presets.items()}
+        differs = any(v != values[C.DEFAULT_PRESET] for v in values.values())
+        assert ("from the preset" in entry) == differs, entry  # no default a preset changes
 
 
 @pytest.mark.parametrize(

@@ -8,10 +8,17 @@ from __future__ import annotations
 
 import argparse
 import errno
+import functools
+import json
 import os
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Literal, get_args, get_origin
+
+from pydantic.fields import FieldInfo
 
 from . import config as C
 
@@ -72,6 +79,132 @@ def _positive(text: str) -> int:
     return v
 
 
+@dataclass(frozen=True)
+class ConfigFlag:
+    """A flag that sets config keys: ``--games 3`` is ``--set games=3``. Its help is the
+    key's field description (`biodream params`) and its default the presets' value."""
+
+    flag: str
+    keys: tuple[str, ...]
+    type: Callable[[str], Any] | None = None
+    """Converter of the flag's value (None: a string, or one of the key's Literal choices)."""
+    value: Any = None
+    """Not None: a switch (store_true) that sets every key to this value."""
+    short: str | None = None
+    metavar: str | None = None
+
+    @property
+    def dest(self) -> str:
+        return self.flag.lstrip("-").replace("-", "_")
+
+
+CONFIG_FLAGS: tuple[ConfigFlag, ...] = (
+    ConfigFlag("--realizations", ("realizations",), _positive, short="-B"),
+    ConfigFlag("--games", ("games",), _nonneg),
+    ConfigFlag("--dreams", ("phases.n_dreams",), _nonneg),
+    ConfigFlag("--plan", ("phases.n_fut",), _nonneg, metavar="N_FUT"),
+    ConfigFlag("--dream-init", ("phases.dream_init",)),
+    ConfigFlag("--start-learn", ("agent.start_learn",), _nonneg),
+    ConfigFlag("--no-awake-learning", ("agent.learn_awake",), value=False),
+    ConfigFlag("--no-dream-learning", ("agent.learn_dream",), value=False),
+    ConfigFlag("--freeze-model-after", ("model.freeze_after",), _nonneg, metavar="K"),
+    ConfigFlag("--stochastic", ("agent.stochastic", "model.stochastic"), value=True),
+    ConfigFlag("--online-agent", ("agent_fast",), value=False),
+    ConfigFlag("--record", ("record",), _records, metavar="G1,G2"),
+    ConfigFlag("--checkpoint-every", ("checkpoint_every",), _positive),
+    ConfigFlag("--seed", ("seed",), _nonneg),
+    ConfigFlag("--dtype", ("dtype",)),
+)
+"""Every flag that is a config key, in the order `train --help` lists them (--seed and
+--dtype with the options every config-building command shares)."""
+
+_FLAGS = {f.flag: f for f in CONFIG_FLAGS}
+_SHARED_FLAGS = ("--seed", "--dtype")
+
+
+def field_info(key: str) -> FieldInfo:
+    """The pydantic field of a dotted config key (``model.lr_W``)."""
+    model: Any = C.Config
+    *parents, name = key.split(".")
+    for part in parents:
+        model = model.model_fields[part].annotation
+    return model.model_fields[name]
+
+
+def _get(cfg: Any, key: str) -> Any:
+    for part in key.split("."):
+        cfg = getattr(cfg, part)
+    return cfg
+
+
+@functools.cache
+def _presets() -> dict[str, C.Config]:
+    return {name: C.resolve(name) for name in C.PRESETS}
+
+
+def _show(value: Any) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, list):
+        return ",".join(str(v) for v in value) or "none"
+    return str(value)
+
+
+def _preset_default(keys: tuple[str, ...]) -> str:
+    """The keys' value in every preset: one value, or each preset's where they differ."""
+    per = {
+        n: "/".join(dict.fromkeys(_show(_get(c, k)) for k in keys)) for n, c in _presets().items()
+    }
+    if len(set(per.values())) == 1:
+        return next(iter(per.values()))
+    return "from the preset: " + ", ".join(f"{n} {v}" for n, v in per.items())
+
+
+def _flag_help(f: ConfigFlag) -> str:
+    desc = field_info(f.keys[0]).description or ""
+    if f.value is not None:
+        sets = ", ".join(f"{k}={_show(f.value)}" for k in f.keys)
+        text = f"sets {sets}: {desc} (without the flag: {_preset_default(f.keys)})"
+    else:
+        text = f"{desc}; sets {f.keys[0]} (default: {_preset_default(f.keys)})"
+    return text.replace("%", "%%")
+
+
+def add_config_flags(p: argparse.ArgumentParser, *flags: str) -> None:
+    """Add the CONFIG_FLAGS named (all when none are): a value flag's default is None (the
+    preset's value stands), a switch's False."""
+    for f in [_FLAGS[name] for name in flags] if flags else CONFIG_FLAGS:
+        names = [f.flag] if f.short is None else [f.flag, f.short]
+        if f.value is not None:
+            p.add_argument(*names, action="store_true", help=_flag_help(f))
+            continue
+        ann = field_info(f.keys[0]).annotation
+        choices = list(get_args(ann)) if get_origin(ann) is Literal else None
+        p.add_argument(
+            *names,
+            type=f.type,
+            choices=choices,
+            default=None,
+            metavar=f.metavar,
+            help=_flag_help(f),
+        )
+
+
+def _flag_overrides(a: argparse.Namespace) -> list[str]:
+    """The ``--set`` equivalents of the CONFIG_FLAGS given to ``biodream train`` (reproduce's
+    --games and -B are the panel's, not these)."""
+    out = []
+    for f in CONFIG_FLAGS:
+        given = getattr(a, f.dest, None)
+        if given is None or given is False:
+            continue
+        value = given if f.value is None else f.value
+        out += [f"{k}={json.dumps(value)}" for k in f.keys]
+    return out
+
+
 def add_tensorboard_option(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--tensorboard",
@@ -112,14 +245,9 @@ def add_condition_options(p: argparse.ArgumentParser, *, world: bool = True) -> 
         help="override any parameter, e.g. --set model.lr_W=0.002 (repeatable; "
         "see `biodream params`)",
     )
-    p.add_argument("--seed", type=_nonneg, default=None, help="root seed (default 0)")
+    add_config_flags(p, "--seed")
     p.add_argument("--device", default=None, help="torch device: cpu, cuda, cuda:1")
-    p.add_argument(
-        "--dtype",
-        choices=["float32", "float64"],
-        default=None,
-        help="network precision (default float32)",
-    )
+    add_config_flags(p, "--dtype")
     p.add_argument(
         "--threads", type=_positive, default=None, help="torch CPU threads (default: 1 per process)"
     )
@@ -147,95 +275,19 @@ def add_backend_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
-        prog="biodream",
-        formatter_class=_formatter,
-        description=(
-            "Dreaming and planning in recurrent spiking networks (Capone & Paolucci): "
-            "an agent and a world model of LIF neurons learning online with local rules."
-        ),
-    )
-    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
+def _command(sub, name: str, help: str, description: str | None = None):
+    return sub.add_parser(name, help=help, description=description, formatter_class=_formatter)
 
-    t = sub.add_parser(
+
+def _train_parser(sub) -> None:
+    t = _command(
+        sub,
         "train",
-        help="train one condition (B realizations as a batch)",
-        formatter_class=_formatter,
-        description="Train one condition and write a run directory: config.json, "
-        "metrics.csv, weights.safetensors, reward.png, records/.",
+        "train one condition (B realizations as a batch)",
+        "Train one condition and write a run directory: config.json, metrics.csv, "
+        "weights.safetensors, reward.png, records/.",
     )
-    t.add_argument(
-        "--realizations",
-        "-B",
-        type=_positive,
-        default=None,
-        help="independent realizations, run as a batch (default 1)",
-    )
-    t.add_argument("--games", type=_nonneg, default=None, help="awake games (default 2000)")
-    t.add_argument(
-        "--dreams",
-        type=_nonneg,
-        default=None,
-        help="dreams after each game, SPEC n_dreams (default 1; 0: no dreaming)",
-    )
-    t.add_argument(
-        "--plan",
-        type=_nonneg,
-        default=None,
-        metavar="N_FUT",
-        help="online planning horizon n_fut (default 0: no planning)",
-    )
-    t.add_argument(
-        "--dream-init",
-        choices=["random", "start", "real"],
-        default=None,
-        help="dream ξ_0: uniform in the observed range, the last game's start, or real (the "
-        "authors' code: reset the real env, NOOP warm-up on its states; default of --preset "
-        "authors)",
-    )
-    t.add_argument(
-        "--start-learn",
-        type=_nonneg,
-        default=None,
-        help="games before the agent learns (default 50)",
-    )
-    t.add_argument(
-        "--no-awake-learning",
-        action="store_true",
-        help="policy gradient only in dreams/planning (Fig 2D)",
-    )
-    t.add_argument(
-        "--no-dream-learning", action="store_true", help="no policy gradient from dreams/planning"
-    )
-    t.add_argument(
-        "--freeze-model-after",
-        type=_nonneg,
-        default=None,
-        metavar="K",
-        help="model stops learning after K interactions (Fig 2E)",
-    )
-    t.add_argument("--stochastic", action="store_true", help="Bernoulli spiking in both modules")
-    t.add_argument(
-        "--online-agent",
-        action="store_true",
-        help="agent evidence by the per-step online traces instead of the exact "
-        "one-product-per-episode form (slower, same numbers)",
-    )
-    t.add_argument(
-        "--record",
-        type=_records,
-        default=None,
-        metavar="G1,G2",
-        help="record every variable of these games (and their first dream)",
-    )
-    t.add_argument(
-        "--checkpoint-every",
-        type=_positive,
-        default=None,
-        help="games between checkpoints (default 50)",
-    )
+    add_config_flags(t, *[f.flag for f in CONFIG_FLAGS if f.flag not in _SHARED_FLAGS])
     t.add_argument("--out", default=None, help="run directory (default runs/<world>__<time>)")
     t.add_argument(
         "--resume",
@@ -253,11 +305,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_tensorboard_option(t)
     add_condition_options(t)
 
-    r = sub.add_parser(
+
+def _reproduce_parser(sub) -> None:
+    r = _command(
+        sub,
         "reproduce",
-        help="run every condition of a paper panel and draw it",
-        formatter_class=_formatter,
-        description="Run a panel's protocol (skipping conditions already "
+        "run every condition of a paper panel and draw it",
+        "Run a panel's protocol (skipping conditions already "
         "complete in --out, resuming unfinished ones, copying conditions another "
         "panel already ran with the same config), then draw its figure and "
         "statistics. Several panels share one pool of --jobs workers, longest "
@@ -309,11 +363,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_tensorboard_option(r)
     add_condition_options(r, world=False)
 
-    w = sub.add_parser(
+
+def _sweep_parser(sub) -> None:
+    w = _command(
+        sub,
         "sweep",
-        help="train every point of a parameter grid",
-        formatter_class=_formatter,
-        description="Train one run per point of the cartesian product of the --grid values, "
+        "train every point of a parameter grid",
+        "Train one run per point of the cartesian product of the --grid values, "
         "into OUT/<key=value__...>/ (skipping points already done with the same config, "
         "resuming unfinished ones), then print each point's final reward (and write "
         "OUT/summary.csv).",
@@ -326,31 +382,26 @@ def build_parser() -> argparse.ArgumentParser:
         help="a parameter and its values, e.g. --grid model.lr_W=0.001,0.002 "
         "(repeatable: the cartesian product)",
     )
-    w.add_argument(
-        "--realizations",
-        "-B",
-        type=_positive,
-        default=None,
-        help="realizations per grid point (default 1)",
-    )
-    w.add_argument("--games", type=_nonneg, default=None, help="awake games (default 2000)")
+    add_config_flags(w, "--realizations", "--games")
     w.add_argument("--out", default="runs/sweep", help="directory of the sweep's runs")
     add_backend_options(w)
     w.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_tensorboard_option(w)
     add_condition_options(w)
 
-    f = sub.add_parser(
-        "figure", help="redraw a panel from its saved runs", formatter_class=_formatter
-    )
+
+def _figure_parser(sub) -> None:
+    f = _command(sub, "figure", "redraw a panel from its saved runs")
     f.add_argument("panel", help="panel name (see `biodream list`)")
     f.add_argument("dir", help="the --out directory of `biodream reproduce`")
 
-    sub.add_parser(
-        "list", help="the paper's panels and what each reproduces", formatter_class=_formatter
-    )
 
-    b = sub.add_parser("bench", help="measure where the time goes", formatter_class=_formatter)
+def _list_parser(sub) -> None:
+    _command(sub, "list", "the paper's panels and what each reproduces")
+
+
+def _bench_parser(sub) -> None:
+    b = _command(sub, "bench", "measure where the time goes")
     b.add_argument("--world", default="pong-ram", help="world to time")
     b.add_argument("--batches", default="1,10", help="batch sizes B to time, comma-separated")
     b.add_argument("--games", type=_positive, default=3, help="games timed per measurement")
@@ -361,11 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--threads", type=_positive, default=1, help="torch CPU threads")
     b.add_argument("--out", default=None, help="also write the report to this file")
 
-    d = sub.add_parser(
+
+def _dream_parser(sub) -> None:
+    d = _command(
+        sub,
         "dream",
-        help="watch a trained run dream: real vs dreamed frames",
-        formatter_class=_formatter,
-        description="Load the trained networks of RUN_DIR, play one real game, "
+        "watch a trained run dream: real vs dreamed frames",
+        "Load the trained networks of RUN_DIR, play one real game, "
         "dream one episode from its start, write a PNG strip and a GIF.",
     )
     d.add_argument("run_dir", help="a run directory of `biodream train`")
@@ -373,11 +426,13 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--frames", type=_positive, default=6, help="frames in the PNG strip")
     d.add_argument("--out", default=None, help="output folder (default RUN_DIR/dream)")
 
-    dg = sub.add_parser(
+
+def _diagnose_parser(sub) -> None:
+    dg = _command(
+        sub,
         "diagnose",
-        help="what a dream teaches: model horizon, dream reward, gradient alignment",
-        formatter_class=_formatter,
-        description="Load the trained networks of RUN_DIR and, with learning off, play fresh "
+        "what a dream teaches: model horizon, dream reward, gradient alignment",
+        "Load the trained networks of RUN_DIR and, with learning off, play fresh "
         "real games, dreams of each start (random, start, real) and plans (n_fut 1, 4, 8): "
         "writes horizon.csv, dreams.csv, alignment.csv and diagnose.png to RUN_DIR/diagnose.",
     )
@@ -390,25 +445,25 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--out", default=None, help="output folder (default RUN_DIR/diagnose)")
     dg.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    cp = sub.add_parser(
+
+def _compare_parser(sub) -> None:
+    cp = _command(
+        sub,
         "compare",
-        help="the statistics of any conditions side by side (final reward, AUC, Mann-Whitney)",
-        formatter_class=_formatter,
-        description="Read the metrics of each LABEL=RUN_DIR (a run directory, or a condition "
+        "the statistics of any conditions side by side (final reward, AUC, Mann-Whitney)",
+        "Read the metrics of each LABEL=RUN_DIR (a run directory, or a condition "
         "folder of `reproduce`) and print the table of `reproduce`'s stats.txt for them, with "
         "two-sided Mann-Whitney U p-values on the per-realization AUC between every pair.",
     )
     cp.add_argument("runs", nargs="+", metavar="LABEL=RUN_DIR", help="conditions to compare")
     cp.add_argument("--out", default=None, help="also write stats.csv and stats.txt here")
 
-    e = sub.add_parser(
-        "encoder", help="train the autoencoder of a pixel world", formatter_class=_formatter
-    )
+
+def _encoder_parser(sub) -> None:
+    e = _command(sub, "encoder", "train the autoencoder of a pixel world")
     esub = e.add_subparsers(dest="encoder_command", metavar="ACTION", parser_class=_Parser)
     esub.required = True
-    et = esub.add_parser(
-        "train", help="collect frames with a random policy and train", formatter_class=_formatter
-    )
+    et = _command(esub, "train", "collect frames with a random policy and train")
     et.add_argument("--world", default="boxing", help="Atari game whose frames to encode")
     et.add_argument("--out", default="runs/encoders/boxing", help="where to save it")
     et.add_argument("--frames", type=_positive, default=10_000, help="frames to collect")
@@ -431,16 +486,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     et.add_argument("--device", default="cpu", help="torch device")
 
-    sub.add_parser(
-        "params", help="list every parameter with its preset values", formatter_class=_formatter
-    )
-    sub.add_parser("worlds", help="list the worlds", formatter_class=_formatter)
 
-    x = sub.add_parser(
+def _params_parser(sub) -> None:
+    _command(sub, "params", "list every parameter with its preset values")
+
+
+def _worlds_parser(sub) -> None:
+    _command(sub, "worlds", "list the worlds")
+
+
+def _export_parser(sub) -> None:
+    x = _command(
+        sub,
         "export",
-        help="export a trained run's modules (NIR graphs for neuromorphic tools)",
-        formatter_class=_formatter,
-        description="Write the agent and the world model of one realization as NIR graphs "
+        "export a trained run's modules (NIR graphs for neuromorphic tools)",
+        "Write the agent and the world model of one realization as NIR graphs "
         "(agent.nir, model.nir); what NIR cannot express is in each graph's metadata and "
         "docs/interop.md.",
     )
@@ -449,16 +509,52 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--realization", type=_nonneg, default=0, help="which realization")
     x.add_argument("--out", default=None, help="output folder (default RUN_DIR/nir)")
 
-    s = sub.add_parser(
+
+def _stats_parser(sub) -> None:
+    s = _command(
+        sub,
         "stats",
-        help="cost of a run: spikes, synaptic operations, memory, energy estimate",
-        formatter_class=_formatter,
-        description="Spikes and synaptic operations per step and per game (awake, dream, "
+        "cost of a run: spikes, synaptic operations, memory, energy estimate",
+        "Spikes and synaptic operations per step and per game (awake, dream, "
         "planning) from metrics.csv and config.json, memory, and an energy estimate at "
         "23.6 pJ per SynOp (Loihi); prints a table and writes RUN_DIR/cost.json.",
     )
     s.add_argument("run_dir", help="a run directory of `biodream train`")
     s.add_argument("--out", default=None, help="JSON file to write (default RUN_DIR/cost.json)")
+
+
+_PARSERS = (
+    _train_parser,
+    _reproduce_parser,
+    _sweep_parser,
+    _figure_parser,
+    _list_parser,
+    _bench_parser,
+    _dream_parser,
+    _diagnose_parser,
+    _compare_parser,
+    _encoder_parser,
+    _params_parser,
+    _worlds_parser,
+    _export_parser,
+    _stats_parser,
+)
+"""One builder per command, in the order `biodream --help` lists them."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="biodream",
+        formatter_class=_formatter,
+        description=(
+            "Dreaming and planning in recurrent spiking networks (Capone & Paolucci): "
+            "an agent and a world model of LIF neurons learning online with local rules."
+        ),
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for add in _PARSERS:
+        add(sub)
     return p
 
 
@@ -471,30 +567,8 @@ def _make_config(a: argparse.Namespace) -> C.Config:
 
 
 def _fields(a: argparse.Namespace) -> dict:
-    names = ("world", "realizations", "games", "seed", "device", "dtype", "record")
-    return {k: getattr(a, k) for k in names}
-
-
-def _flag_overrides(a: argparse.Namespace) -> list[str]:
-    """The ``--set`` equivalents of the flags of ``biodream train``."""
-    flag_sets = {
-        "phases.n_dreams": a.dreams,
-        "phases.n_fut": a.plan,
-        "phases.dream_init": a.dream_init,
-        "agent.start_learn": a.start_learn,
-        "model.freeze_after": a.freeze_model_after,
-        "checkpoint_every": a.checkpoint_every,
-    }
-    pre = [f"{k}={v}" for k, v in flag_sets.items() if v is not None]
-    if a.no_awake_learning:
-        pre.append("agent.learn_awake=false")
-    if a.no_dream_learning:
-        pre.append("agent.learn_dream=false")
-    if a.stochastic:
-        pre += ["agent.stochastic=true", "model.stochastic=true"]
-    if a.online_agent:
-        pre.append("agent_fast=false")
-    return pre
+    """The config keys of the shared options that are not CONFIG_FLAGS."""
+    return {k: getattr(a, k) for k in ("world", "device")}
 
 
 def _resume_config(a: argparse.Namespace, run_dir: Path) -> C.Config:
@@ -609,24 +683,10 @@ def _summary(run_dir: Path) -> None:
 
 def cmd_params(a: argparse.Namespace) -> int:
     rows = []
-    cfgs = {name: C.resolve(name) for name in C.PRESETS}
-
-    def get(cfg, key):
-        node = cfg
-        for part in key.split("."):
-            node = getattr(node, part)
-        return node
-
-    def describe(key):
-        model = C.Config
-        parts = key.split(".")
-        for part in parts[:-1]:
-            model = model.model_fields[part].annotation
-        return model.model_fields[parts[-1]].description or ""
-
+    cfgs = _presets()
     for key in C.known_keys():
-        vals = [str(get(cfgs[n], key)) for n in C.PRESETS]
-        rows.append((key, *vals, describe(key)))
+        vals = [str(_get(cfgs[n], key)) for n in C.PRESETS]
+        rows.append((key, *vals, field_info(key).description or ""))
     head = ("parameter", *C.PRESETS, "meaning")
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head) - 1)]
     for r in [head, *rows]:

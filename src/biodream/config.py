@@ -62,9 +62,15 @@ class NeuronConfig(_Strict):
 class AdamConfig(_Strict):
     """Adam hyper-parameters shared by every optimizer (ascent: maximize=True)."""
 
-    beta1: float = Field(0.9, ge=0, lt=1)
-    beta2: float = Field(0.999, ge=0, lt=1)
-    eps: float = Field(1e-5, gt=0)
+    beta1: float = Field(
+        0.9, ge=0, lt=1, description="Adam β1: decay of the running mean of the gradient"
+    )
+    beta2: float = Field(
+        0.999, ge=0, lt=1, description="Adam β2: decay of the running mean of the squared gradient"
+    )
+    eps: float = Field(
+        1e-5, gt=0, description="Adam ε, added to the root of the second moment in the denominator"
+    )
 
 
 class AgentConfig(NeuronConfig):
@@ -77,8 +83,14 @@ class AgentConfig(NeuronConfig):
     c_y: float = Field(5.0, description="policy gain: y = c_y R^π s̄")
     lam: float = Field(0.998, ge=0, le=1, description="decay λ of the policy-gradient trace F")
     start_learn: int = Field(50, ge=0, description="games before the agent starts learning")
-    learn_awake: bool = Field(True, description="policy gradient from real games")
-    learn_dream: bool = Field(True, description="policy gradient from dreams and planning")
+    learn_awake: bool = Field(
+        True,
+        description="policy gradient from real games (false: only from dreams and planning, "
+        "Fig 2D)",
+    )
+    learn_dream: bool = Field(
+        True, description="policy gradient from dreams and planning (false: from real games only)"
+    )
     kernel: Literal["auto", "dense", "sparse"] = Field(
         "auto",
         description="W ŝ each step: one dense product, or sparse: d_s (last W ŝ) + (1 - d_s) "
@@ -118,7 +130,9 @@ class ModelConfig(NeuronConfig):
         "agent.kernel",
     )
     freeze_after: int | None = Field(
-        None, ge=0, description="stop model learning after this many interactions (Fig 2E)"
+        None,
+        ge=0,
+        description="the model stops learning after this many interactions (Fig 2E; None: never)",
     )
 
 
@@ -127,7 +141,7 @@ class PhaseConfig(_Strict):
 
     T: int = Field(100, ge=1, description="agent steps per awake game")
     T_startup: int = Field(20, ge=0, description="NOOP start-up frames (model learns, no agent)")
-    n_dreams: int = Field(1, ge=0, description="dreams after each game")
+    n_dreams: int = Field(1, ge=0, description="dreams after each game (0: no dreaming)")
     T_dream: int = Field(50, ge=1, description="agent steps per dream")
     T_warmup: int = Field(20, ge=0, description="NOOP warm-up steps on ξ_0 before a dream")
     dream_init: Literal["random", "start", "real"] = Field(
@@ -153,7 +167,7 @@ class PhaseConfig(_Strict):
         description="keep dreamed ξ in the valid range: ξ ← clip(ξ + Δξ̂); false: ξ ← ξ + Δξ̂ "
         "(authors' code, SPEC §6a.4)",
     )
-    n_fut: int = Field(0, ge=0, description="planning horizon n_fut (0: no planning)")
+    n_fut: int = Field(0, ge=0, description="online planning horizon n_fut (0: no planning)")
     dream_baseline: float | None = Field(
         None,
         ge=0,
@@ -196,21 +210,28 @@ class Config(_Strict):
     preset: str = Field("authors", description="the preset this config started from")
     world: str = Field("pong-ram", description="world name (see `biodream worlds`)")
     world_options: dict[str, Any] = Field(default_factory=dict, description="world arguments")
-    realizations: int = Field(1, ge=1, le=4096, description="B: realizations run as a batch")
+    realizations: int = Field(
+        1, ge=1, le=4096, description="B: independent realizations, run as a batch"
+    )
     realization_offset: int = Field(0, ge=0, description="index of the first realization")
     games: int = Field(2000, ge=0, description="awake games per realization")
     seed: int = Field(0, ge=0, description="root seed; streams derive from (seed, r, game)")
     device: str = Field("cpu", description="torch device: cpu, cuda, cuda:1, ...")
     dtype: Literal["float32", "float64"] = Field("float32", description="network precision")
     agent_fast: bool = Field(
-        True, description="agent aggregate as one matrix product per episode (exact re-ordering)"
+        True,
+        description="the agent's evidence as one matrix product per episode (an exact "
+        "re-ordering); false: by the per-step online traces (slower, same numbers)",
     )
     flush_denormal: bool = Field(
         True,
         description="CPU: treat subnormal floats (< 1e-38 in float32) as 0; the Adam moments "
         "of silent synapses decay into them and slow every step ~1.6x",
     )
-    record: list[int] = Field(default_factory=list, description="games whose variables to record")
+    record: list[int] = Field(
+        default_factory=list,
+        description="games whose every variable to record (with their first dream), in records/",
+    )
     checkpoint_every: int = Field(50, ge=1, description="games between checkpoints")
     agent: AgentConfig = Field(default_factory=AgentConfig)
     model: ModelConfig = Field(default_factory=ModelConfig)
