@@ -73,6 +73,20 @@ class AdamConfig(_Strict):
     )
 
 
+class InputConfig(_Strict):
+    """What both networks read of ξ (:mod:`biodream.inputs`; issue 15 variant 6)."""
+
+    code: Literal["scaled", "population"] = Field(
+        "scaled",
+        description="scaled: ξ_in = (ξ - offset)/scale, one input per world variable (SPEC §7); "
+        "population: each ξ_in,k read by `units` Gaussian tuning curves tiling [0, 1]",
+    )
+    units: int = Field(20, ge=2, description="population code: units per world variable")
+    width: float | None = Field(
+        None, gt=0, description="population code: tuning width σ in ξ_in units (None: 1/(units-1))"
+    )
+
+
 class AgentConfig(NeuronConfig):
     """The agent A: ξ → π, learning by policy gradient with eligibility traces (SPEC §3, §5)."""
 
@@ -237,6 +251,7 @@ class Config(_Strict):
     model: ModelConfig = Field(default_factory=ModelConfig)
     adam: AdamConfig = Field(default_factory=AdamConfig)
     phases: PhaseConfig = Field(default_factory=PhaseConfig)
+    inputs: InputConfig = Field(default_factory=InputConfig)
 
     @model_validator(mode="after")
     def _check(self) -> Config:

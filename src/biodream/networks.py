@@ -254,8 +254,20 @@ class WorldModel(SpikingModule):
     fused: ModelAdam | None  # the compiled learning pass, else None (torch.optim.Adam)
     r_star: torch.Tensor  # (B,) r*, the reward target of awake learning
 
-    def __init__(self, c: ModelConfig, adam: AdamConfig, D: int, K: int, rngs, device, dtype):
-        super().__init__(c, K + D, rngs, device, dtype)
+    def __init__(
+        self,
+        c: ModelConfig,
+        adam: AdamConfig,
+        D: int,
+        K: int,
+        rngs,
+        device,
+        dtype,
+        n_in: int | None = None,
+    ):
+        """D world variables to predict, K actions; ``n_in`` inputs of ξ (D unless the input
+        code is a population code, :mod:`biodream.inputs`)."""
+        super().__init__(c, K + (D if n_in is None else n_in), rngs, device, dtype)
         self.K, self.D = K, D
         z = np.zeros((len(rngs), 1, c.N))
         self.R_xi = self._t(np.zeros((len(rngs), D, c.N)))

@@ -114,6 +114,21 @@ _DREAM_VARIANTS = {
 """Issue 15's screening (docs/dreams-that-pay.md): each variant implemented so far, the
 no-dreaming control and the base learner's dream. Branched dreams: m x k = 50 or 45
 imagined steps per game, about one dream's."""
+_POPULATION = "inputs.code=population"
+_FIXED_W = ["agent.lr_W=0", "model.lr_W=0"]
+_READOUTS = {
+    f"{name}{', ' if name else ''}{dreams}": [*sets, d]
+    for name, sets in (
+        ("", []),
+        ("population code", [_POPULATION]),
+        ("fixed W", _FIXED_W),
+        ("population code, fixed W", [_POPULATION, *_FIXED_W]),
+    )
+    for dreams, d in (("no dreaming", _NO_DREAM), ("dreaming", _DREAM))
+}
+"""Issue 15 variant 6 (docs/dreams-that-pay.md): the DYNAP-SE follow-up's setting (fixed
+recurrent weights, population-coded inputs, readouts learn) taken apart: each arm with and
+without dreaming. The first two conditions are the screening's own controls."""
 _DREAM_ONLY_PG = ["agent.learn_awake=false", _DREAM]
 
 PANELS: dict[str, Panel] = {
@@ -237,6 +252,15 @@ PANELS: dict[str, Panel] = {
             "- (pre-registered: a variant is selected when its mean AUC shift over "
             "no dreaming is > 0.1)",
             conditions=_DREAM_VARIANTS,
+            games=1000,
+            plot="curves",
+        ),
+        _curves(
+            "dream-readouts",
+            "Issue 15 variant 6: population code and fixed W, with and without dreaming",
+            "pong-ram",
+            "- (follow-up on DYNAP-SE: dreaming ahead with fixed W and population inputs)",
+            conditions=_READOUTS,
             games=1000,
             plot="curves",
         ),

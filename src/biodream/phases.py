@@ -10,6 +10,7 @@ import numpy as np
 import torch
 
 from .config import Config, ConfigError
+from .inputs import InputCode, n_inputs
 from .networks import Agent, ModelStep, Transition, WorldModel
 from .plasticity import PolicyEvidence, reward_baseline
 from .recording import NullRecorder
@@ -70,8 +71,11 @@ class System:
         B = cfg.realizations
         streams = Streams(cfg.seed, [cfg.realization_offset + b for b in range(B)])
         D, K = spec.dim, spec.n_actions
-        agent = Agent(cfg.agent, cfg.adam, D, K, streams.rngs(INIT, 0), device, dtype)
-        model = WorldModel(cfg.model, cfg.adam, D, K, streams.rngs(INIT, 1), device, dtype)
+        n_in = n_inputs(D, cfg.inputs.code, cfg.inputs.units)
+        agent = Agent(cfg.agent, cfg.adam, n_in, K, streams.rngs(INIT, 0), device, dtype)
+        model = WorldModel(
+            cfg.model, cfg.adam, D, K, streams.rngs(INIT, 1), device, dtype, n_in=n_in
+        )
         big = torch.full((B, D), float("inf"), dtype=dtype, device=device)
         return cls(
             cfg,
@@ -97,12 +101,14 @@ class System:
         return torch.as_tensor(np.asarray(a), dtype=self.dtype).to(self.device)
 
     def xi_in(self, xi: torch.Tensor) -> torch.Tensor:
-        """ξ_in = (ξ - offset) / scale, about [0, 1]: what the networks read."""
-        return (xi - self._offset) / self._scale
+        """What the networks read of ξ: ξ_in = (ξ - offset) / scale, about [0, 1], or its
+        population code (``inputs.code``, :mod:`biodream.inputs`)."""
+        return self.input_code(xi)
 
     def __post_init__(self):
-        self._offset = self.tensor(self.spec.xi_offset)
-        self._scale = self.tensor(self.spec.xi_scale)
+        c = self.cfg.inputs
+        offset, scale = self.tensor(self.spec.xi_offset), self.tensor(self.spec.xi_scale)
+        self.input_code = InputCode(offset, scale, c.code, c.units, c.width)
         self.delta_clip = (
             self.cfg.model.delta_clip
             if self.cfg.model.delta_clip is not None

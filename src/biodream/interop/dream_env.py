@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..inputs import InputCode, n_inputs
 from . import InteropError, need
 
 gym = need("gymnasium", "dev")
@@ -40,7 +41,10 @@ def load_world_model(run_dir: Path | str, realization: int = 0, device: str = "c
     mcfg = cfg.model.model_copy(update={"kernel": "torch"})  # no torch.compile: never learns
     dtype = getattr(torch, cfg.dtype)
     rngs = Streams(cfg.seed, [realization]).rngs(INIT, 1)
-    model = WorldModel(mcfg, cfg.adam, spec.dim, spec.n_actions, rngs, torch.device(device), dtype)
+    n_in = n_inputs(spec.dim, cfg.inputs.code, cfg.inputs.units)
+    model = WorldModel(
+        mcfg, cfg.adam, spec.dim, spec.n_actions, rngs, torch.device(device), dtype, n_in=n_in
+    )
     for n in STATE_TENSORS["model"]:
         getattr(model, n).copy_(t[f"model.{n}"][b : b + 1])
     xi_min = t["xi_min"][b].double().numpy()
@@ -79,9 +83,13 @@ class DreamEnv(gym.Env):
         self.observation_space = gym.spaces.Box(self.low, self.high, dtype=np.float32)
         self.action_space = gym.spaces.Discrete(spec.n_actions)
         self.start_state = None if start_state is None else self._check_xi(start_state)
-        self._offset = np.asarray(spec.xi_offset, float)
-        self._scale = np.asarray(spec.xi_scale, float)
         self._dtype = model.dtype
+        offset, scale = (
+            torch.as_tensor(np.asarray(v, float), dtype=model.dtype).to(model.device)
+            for v in (spec.xi_offset, spec.xi_scale)
+        )
+        c = cfg.inputs
+        self.input_code = InputCode(offset, scale, c.code, c.units, c.width)
         self.xi = np.zeros(spec.dim, np.float32)
         self.t = 0
 
@@ -91,13 +99,15 @@ class DreamEnv(gym.Env):
             raise InteropError(f"a start state needs {self.world_spec.dim} finite values")
         return xi
 
-    def xi_in(self, xi: np.ndarray) -> np.ndarray:
-        """ξ_in = (ξ - xi_offset) / xi_scale: what the networks read, about [0, 1]."""
-        return ((np.asarray(xi, np.float64) - self._offset) / self._scale).astype(np.float32)
+    def xi_in(self, xi: np.ndarray) -> torch.Tensor:
+        """What the model reads of ξ, as the run's networks read it (:mod:`biodream.inputs`),
+        in the model's dtype: (1, n_in)."""
+        x = torch.as_tensor(np.asarray(xi, np.float64)[None], dtype=self._dtype)
+        return self.input_code(x.to(self.model.device))
 
     def _predict(self, action: int) -> tuple[np.ndarray, float]:
         a = torch.tensor([action], device=self.model.device)
-        x = torch.as_tensor(self.xi_in(self.xi)[None], dtype=self._dtype).to(self.model.device)
+        x = self.xi_in(self.xi)
         u = None
         if self.model.c.stochastic:
             u = torch.as_tensor(self.np_random.random((1, self.model.N)), dtype=self._dtype)

@@ -123,6 +123,7 @@ def export_graphs(run_dir: Path | str, realization: int = 0) -> dict:
         "xi_scale": np.asarray(spec.xi_scale, float).tolist(),
         "actions": spec.n_actions,
         "realization": realization,
+        "input_code": cfg.inputs.model_dump(),  # biodream.inputs: what W_in reads
     }
     a, m = cfg.agent, cfg.model
     return {
