@@ -344,3 +344,18 @@ def test_bench_smoke(tmp_path):
     for needle in (*needles, "agent.kernel=dense model.rec_kernel=dense"):
         assert needle in text
     assert "--batches" in one_line_error(run("bench", "--batches", "x"))
+
+
+def test_bench_trend_smoke(tmp_path):
+    """`bench --trend RUN_DIR`: the run's time per game as it ran and measured from its
+    checkpoint; a run without a checkpoint or no run at all is a one-line error."""
+    d = tmp_path / "run"
+    p = run("train", *TINY, "--games", "3", "--checkpoint-every", "1", "--out", str(d))
+    assert p.returncode == 0, p.stderr
+    p = run("bench", "--trend", str(d), "--games", "1")
+    assert p.returncode == 0, p.stderr
+    assert "0-0:" in p.stdout and "2-2:" in p.stdout  # one stretch per checkpoint
+    assert "from the checkpoint" in p.stdout and "ratio" in p.stdout
+    assert "not a run directory" in one_line_error(run("bench", "--trend", str(tmp_path / "x")))
+    (d / "checkpoint" / "state.safetensors").unlink()
+    assert "no checkpoint" in one_line_error(run("bench", "--trend", str(d)))

@@ -11,6 +11,7 @@ the bytes it must touch; and the speed-up over the numpy oracle
 from __future__ import annotations
 
 import json
+import os
 import platform
 import tempfile
 import time
@@ -23,6 +24,9 @@ import torch
 from .config import resolve
 from .oracle import replay_game
 from .training import build_system, play_game, train
+
+CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+"""Cores this process may use (the estimate assumes one training process per core)."""
 
 
 def _clock(fn, repeat: int) -> float:
@@ -200,8 +204,13 @@ def run_bench(
             per[(B, name)] = s
             row.append(s)
         say(f"{B:>5} {row[0] * 1e3:>10.1f}ms {row[1] * 1e3:>10.1f}ms {row[2] * 1e3:>12.1f}ms")
-    say("")
     Bmax = max(batches)
+    t_dream = per[(Bmax, "dream")]
+    say(
+        f"  a condition of 30 realizations x 2000 games, 1 dream per game, on {CORES} cores "
+        f"(B = {Bmax} rate, one process per core): about {30 * 2000 * t_dream / CORES / 60:.0f} min"
+    )
+    say("")
     sp = split(world, Bmax, device, dtype)
     bw = memory_bandwidth() if device == "cpu" else None
     say(f"split of one awake game, B = {Bmax}, per realization-game:")
@@ -268,13 +277,15 @@ def trend(run_dir: Path, games: int = 6, early: int = 100) -> dict[str, float]:
     ``early``, fresh weights playing game ``early`` on (agent learning on, past
     ``start_learn``), and ``late``, the state of the run's checkpoint. The two alternate
     game by game (ABAB...), so that a change in the host's speed hits both alike; medians."""
-    from .runs import RunDir, read_config
+    from .runs import RunDir, RunError, read_config
     from .training import load_checkpoint
 
     run_dir = Path(run_dir)
     cfg = read_config(run_dir)
     late = build_system(cfg)
     g_late = load_checkpoint(RunDir(run_dir, cfg), late)
+    if g_late == 0:
+        raise RunError(f"{run_dir}: no checkpoint to time (train it for a while first)")
     fresh = build_system(cfg)
     g_early = max(early, cfg.agent.start_learn)
     times: dict[str, list[float]] = {"early": [], "late": []}

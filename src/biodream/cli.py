@@ -411,6 +411,13 @@ def _bench_parser(sub) -> None:
     b.add_argument("--dtype", choices=["float32", "float64"], default="float32")
     b.add_argument("--threads", type=_positive, default=1, help="torch CPU threads")
     b.add_argument("--out", default=None, help="also write the report to this file")
+    b.add_argument(
+        "--trend",
+        metavar="RUN_DIR",
+        default=None,
+        help="instead: a run's time per game as it ran (timing.json) and, measured now, "
+        "game 100 from fresh weights against the state of its checkpoint",
+    )
 
 
 def _dream_parser(sub) -> None:
@@ -817,6 +824,14 @@ def cmd_bench(a: argparse.Namespace) -> int:
             raise UserError(f"--{what}: values must be >= 1")
         return vals
 
+    if a.trend is not None:
+        from .bench import format_trend
+
+        report = format_trend(Path(a.trend), a.games * 2)
+        print(report)
+        if a.out:
+            Path(a.out).write_text(report + "\n")
+        return 0
     _check_device(C.resolve(device=a.device))
     report = run_bench(
         world=a.world,
