@@ -116,6 +116,14 @@ class AgentConfig(NeuronConfig):
         description="dreams update W^A and R^π with an Adam state of their own (its moments "
         "and step count apart from the awake updates'; issue 15); false: one Adam state for both",
     )
+    critic: bool = Field(
+        False,
+        description="a value readout V = R^V s̄ learned by TD(λ_V) from real rewards; the "
+        "policy gradient credits δ_t = r_t + V_{t+1} - V_t instead of r_t, awake and in dreams "
+        "and plans (r̂ there; issue 15 variant 4)",
+    )
+    lr_V: float = Field(0.001, ge=0, description="critic: Adam learning rate of R^V")
+    lam_V: float = Field(0.9, ge=0, le=1, description="critic: decay λ_V of the TD(λ) trace")
 
 
 class ModelConfig(NeuronConfig):
@@ -257,6 +265,8 @@ class Config(_Strict):
     def _check(self) -> Config:
         if self.device.split(":")[0] not in ("cpu", "cuda", "mps"):
             raise ValueError(f"unknown device {self.device!r} (valid: cpu, cuda, cuda:N)")
+        if self.agent.critic and not self.agent_fast:
+            raise ValueError("agent.critic needs agent_fast=true (δ_t needs V_{t+1})")
         return self
 
     def to_json(self) -> str:

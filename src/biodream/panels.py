@@ -129,6 +129,14 @@ _READOUTS = {
 """Issue 15 variant 6 (docs/dreams-that-pay.md): the DYNAP-SE follow-up's setting (fixed
 recurrent weights, population-coded inputs, readouts learn) taken apart: each arm with and
 without dreaming. The first two conditions are the screening's own controls."""
+_CRITIC = "agent.critic=true"
+_CRITIC_CONDITIONS = {
+    "actor-critic, no dreaming": [_CRITIC, _NO_DREAM],
+    "actor-critic, dreaming": [_CRITIC, _DREAM],
+    "actor-critic, planning n_fut=4": [_CRITIC, _NO_DREAM, "phases.n_fut=4"],
+}
+"""Issue 15 variant 4: the critic's imagined advantages in dreams and plans, against the same
+actor-critic with no model use."""
 _DREAM_ONLY_PG = ["agent.learn_awake=false", _DREAM]
 
 PANELS: dict[str, Panel] = {
@@ -261,6 +269,15 @@ PANELS: dict[str, Panel] = {
             "pong-ram",
             "- (follow-up on DYNAP-SE: dreaming ahead with fixed W and population inputs)",
             conditions=_READOUTS,
+            games=1000,
+            plot="curves",
+        ),
+        _curves(
+            "dream-critic",
+            "Issue 15 variant 4: actor-critic with imagined advantages vs no model use",
+            "pong-ram",
+            "- (pre-registered: docs/dreams-that-pay.md)",
+            conditions=_CRITIC_CONDITIONS,
             games=1000,
             plot="curves",
         ),

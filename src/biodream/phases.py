@@ -198,6 +198,7 @@ class System:
             self.cfg.agent_fast,
             self.device,
             self.dtype,
+            critic=a.critic,
         )
 
     def reset_worlds(self) -> torch.Tensor:
@@ -309,7 +310,8 @@ def awake(system: System, game: int, rec: NullRecorder | None = None) -> GameRes
     carry = agent_on and cfg.agent.learn_dream and ph.n_dreams > 0 and not ph.dream_reset_traces
     every = 2 * n_fut
     n_plans = (ph.T - 1) // every if n_fut else 0
-    ev = system.evidence(ph.T) if learn_awake or carry else None
+    critic = cfg.agent.critic  # V learns from every real game, from game 0
+    ev = system.evidence(ph.T) if learn_awake or carry or critic else None
     plan_ev = system.evidence(n_plans * n_fut) if n_plans and cfg.agent.learn_dream else None
     planning = n_plans and (plan_ev is not None or rec.active)
     u_act = system.tensor(system.streams.uniform((ph.T,), game, AWAKE, ACTION)).T.contiguous()
@@ -356,6 +358,8 @@ def awake(system: System, game: int, rec: NullRecorder | None = None) -> GameRes
     sources = [e for e in (ev if learn_awake else None, plan_ev) if e is not None]
     if sources:
         agent.update(*_sum_evidence(sources))
+    if critic and ev is not None:
+        agent.learn_value(ev)
     rec.frame(system.worlds[0])
     rec.final(system, xi)
     if plan_t:

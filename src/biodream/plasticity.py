@@ -136,6 +136,19 @@ def discounted_future(
     return c
 
 
+def td_errors(
+    r: torch.Tensor, v: torch.Tensor, seg_end: torch.Tensor | None = None
+) -> torch.Tensor:
+    """δ_t = r_t + V_{t+1} - V_t along dim 0 of r, v (T, B) (issue 15 variant 4, γ = 1).
+
+    An episode here is cut by time, not ended: at the last step of a segment (``seg_end``,
+    or t = T - 1) V_{t+1} := V_t, so δ_t = r_t and Σ_t δ_t = Σ_t r_t + V_last - V_first."""
+    nxt = torch.cat([v[1:], v[-1:]])
+    if seg_end is not None:
+        nxt = torch.where(seg_end[: len(v)].to(v.device).unsqueeze(-1), v, nxt)
+    return r + nxt - v
+
+
 def weighted_outer_sum(c: torch.Tensor, post: torch.Tensor, pre: torch.Tensor) -> torch.Tensor:
     """Σ_t c_t outer(post_t, pre_t): c (T, B) or (T, 1), post (T, B, M), pre (T, B, N);
     returns (B, M, N)."""
@@ -172,10 +185,13 @@ class PolicyEvidence:
     the first trace adds (Σ_t λ^{t+1} r_t) F_0 to G. ``traces()`` is F after the last step.
     """
 
-    def __init__(self, B, N, K, capacity, lam, fast, device, dtype):
+    def __init__(self, B, N, K, capacity, lam, fast, device, dtype, critic: bool = False):
         self.B, self.N, self.K, self.lam, self.fast = B, N, K, lam, fast
-        self.capacity = capacity
+        self.capacity, self.critic = capacity, critic
         kw = {"device": device, "dtype": dtype}
+        if critic and not fast:
+            raise ValueError("a critic's credit δ_t needs the re-ordered form (fast=True)")
+        self.v = torch.zeros(capacity, B, **kw) if critic else None
         if fast:
             self.post = torch.zeros(capacity, B, N, **kw)
             self.pre = torch.zeros(capacity, B, N, **kw)
@@ -239,12 +255,15 @@ class PolicyEvidence:
             F_out = F_out + self.lam**n * self.F0[1]
         return F_rec, F_out
 
-    def add(self, delta, post, e, s_bar, r) -> None:
-        """One agent step: δ (B, K), post = (R^πᵀ δ) ⊙ p (B, N), e, s̄ (B, N), reward r (B,)."""
+    def add(self, delta, post, e, s_bar, r, v=None) -> None:
+        """One agent step: δ (B, K), post = (R^πᵀ δ) ⊙ p (B, N), e, s̄ (B, N), reward r (B,);
+        ``v`` (B,): the critic's V_t (with ``critic=True``)."""
         if self.fast:
             if self.n >= self.capacity:
                 raise RuntimeError("PolicyEvidence capacity exceeded")
             i = self.n
+            if self.v is not None:
+                self.v[i] = v
             self.post[i], self.pre[i], self.delta[i], self.s_bar[i], self.r[i] = (
                 post,
                 e,
@@ -256,6 +275,22 @@ class PolicyEvidence:
         else:
             self.trace = policy_trace_step(self.trace, delta, post, e, s_bar, r, self.lam)
 
+    def credit(self) -> torch.Tensor:
+        """What each step credits (n, B): its reward r_t, or with a critic the TD error
+        δ_t = r_t + V_{t+1} - V_t (:func:`td_errors`, per segment)."""
+        r = self.r[: self.n]
+        return r if self.v is None else td_errors(r, self.v[: self.n], self.seg_end[: self.n])
+
+    def value_gradient(self, lam_V: float) -> torch.Tensor:
+        """The critic's TD(λ) direction for R^V (B, 1, N), forward view (γ = 1)::
+
+        Σ_t δ_t z_t = Σ_t c^V_t s̄_t,   z_t = Σ_{t' ≤ t} λ_V^{t-t'} s̄_{t'},
+        c^V_t = Σ_{t' ≥ t} λ_V^{t'-t} δ_{t'}
+        """
+        n = self.n
+        c = discounted_future(self.credit(), lam_V, self.seg_end[:n])
+        return torch.einsum("tb,tbn->bn", c, self.s_bar[:n]).unsqueeze(1)
+
     def total(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(G_rec (B, N, N), G_out (B, K, N)) of everything added since :meth:`clear`."""
         if not self.fast:
@@ -266,14 +301,15 @@ class PolicyEvidence:
                 self.post.new_zeros(self.B, self.N, self.N),
                 self.post.new_zeros(self.B, self.K, self.N),
             )
+        r = self.credit()
         # c once for both products (policy_aggregate twice would run the recursion twice)
-        c = discounted_future(self.r[:n], self.lam, self.seg_end[:n])
+        c = discounted_future(r, self.lam, self.seg_end[:n])
         G_rec = weighted_outer_sum(c, self.post[:n], self.pre[:n])
         G_out = weighted_outer_sum(c, self.delta[:n], self.s_bar[:n])
         if self.F0 is not None:  # G += (Σ_t λ^{t+1} r_t) F_0 over the first trace
             n1 = self._first_len()
             pw = self.lam ** torch.arange(1, n1 + 1, dtype=self.r.dtype).to(self.r.device)
-            k = (pw.unsqueeze(-1) * self.r[:n1]).sum(0).view(-1, 1, 1)
+            k = (pw.unsqueeze(-1) * r[:n1]).sum(0).view(-1, 1, 1)
             G_rec = G_rec + k * self.F0[0]
             G_out = G_out + k * self.F0[1]
         return G_rec, G_out
