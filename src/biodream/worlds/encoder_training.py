@@ -12,6 +12,9 @@ Recipe (:func:`encoder_train_main`):
   and the learning-rate schedule (validation), ``seed + TEST_SEED_OFFSET`` for the reported
   held-out metrics (test);
 - inputs centred on the mean training frame (stored with the encoder), pixels in [0, 1];
+  the conv arch also divides them by the std of the centred training pixels (its
+  ``input_scale``, stored too) and multiplies its output by it, so that its layers see
+  unit-scale signals (unscaled, it stayed at the mean frame: ratio 0.999);
 - Adam (``lr``), ``ReduceLROnPlateau`` on the validation MSE (factor 0.5, patience 2),
   early stopping after ``patience`` epochs without a 0.5 % improvement, keeping the best
   epoch's weights; at most ``epochs`` epochs;
@@ -51,6 +54,7 @@ from biodream.worlds.base import World, WorldError
 from biodream.worlds.encoders import (
     ARCHS,
     CODE_ACTIVATIONS,
+    CONV_CHANNELS,
     AnyAutoencoder,
     Autoencoder,
     ConvAutoencoder,
@@ -131,6 +135,11 @@ def mean_frame(frames: np.ndarray) -> np.ndarray:
     return (total / (255.0 * max(len(frames), 1))).astype(np.float32)
 
 
+def centred_std(frames: np.ndarray, mean: np.ndarray) -> float:
+    """Std of the centred pixels (pixels in [0, 1]) of ``frames`` around ``mean`` (H·W,)."""
+    return math.sqrt(mean_frame_mse(mean, frames))
+
+
 def mean_frame_mse(mean: np.ndarray, frames: np.ndarray) -> float:
     """MSE per pixel of predicting ``mean`` (H·W,) for every frame of ``frames``."""
     m = torch.as_tensor(mean)
@@ -148,9 +157,10 @@ def make_autoencoder(
     shape: tuple[int, int] = (210, 160),
     code: int = 36,
     hidden: tuple[int, ...] = (128, 64),
-    channels: tuple[int, ...] = (8, 16, 32, 32),
+    channels: tuple[int, ...] = CONV_CHANNELS,
     code_activation: str = "linear",
     seed: int = 0,
+    activation: str = "elu",
 ) -> AnyAutoencoder:
     """An untrained autoencoder of ``arch`` (paper or conv), weights drawn from ``seed``."""
     if arch not in ARCHS:
@@ -163,7 +173,9 @@ def make_autoencoder(
     if arch == "paper":
         n_in = shape[0] * shape[1]
         return Autoencoder(n_in, hidden, code, gen, code_activation=code_activation)
-    return ConvAutoencoder(shape, code, channels, gen, code_activation=code_activation)
+    return ConvAutoencoder(
+        shape, code, channels, gen, code_activation=code_activation, activation=activation
+    )
 
 
 @torch.no_grad()
@@ -215,7 +227,8 @@ def train_autoencoder(
 ) -> tuple[AnyAutoencoder, dict[str, Any]]:
     """Train an autoencoder on uint8 frames ``train`` (n, H, W), early-stopped on ``val``.
 
-    Inputs centred on the mean of ``train``; Adam on the pixel MSE; ``ReduceLROnPlateau``
+    Inputs centred on the mean of ``train`` (conv: and divided by the std of the centred
+    pixels, ``input_scale``); Adam on the pixel MSE; ``ReduceLROnPlateau``
     (factor 0.5, patience 2) on the validation MSE; stops after ``patience`` epochs without
     a 0.5 % improvement and returns the best epoch's weights (on CPU) and ``history`` =
     {train_mse, val_mse, lr: per epoch, best_epoch (1-based), stopped_early}.
@@ -224,7 +237,10 @@ def train_autoencoder(
         if f.ndim != 3 or f.dtype != np.uint8 or len(f) == 0:
             raise WorldError(f"{name} frames must be uint8 (n, H, W), got {f.dtype} {f.shape}")
     model = make_autoencoder(arch, (train.shape[1], train.shape[2]), seed=seed, **model_kw)
-    model.input_mean.copy_(torch.as_tensor(mean_frame(train)))
+    mean = mean_frame(train)
+    model.input_mean.copy_(torch.as_tensor(mean))
+    if isinstance(model, ConvAutoencoder):
+        model.input_scale.fill_(max(centred_std(train, mean), 1e-6))
     model.to(device)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=2)
@@ -386,10 +402,11 @@ def encoder_train_main(
     progress: bool = True,
     code_activation: str = "linear",
     arch: str = "paper",
-    channels: tuple[int, ...] = (8, 16, 32, 32),
+    channels: tuple[int, ...] = CONV_CHANNELS,
     held_out: int | None = None,
     patience: int = 5,
     max_repeat: int = 8,
+    activation: str = "elu",
 ) -> dict[str, Any]:
     """Collect frames of ``world``, train (see the module doc), save to ``out``, report.
 
@@ -422,7 +439,9 @@ def encoder_train_main(
     }
     t1 = time.perf_counter()
     model_kw: dict[str, Any] = {"code": code, "code_activation": code_activation}
-    model_kw.update({"hidden": hidden} if arch == "paper" else {"channels": channels})
+    model_kw.update(
+        {"hidden": hidden} if arch == "paper" else {"channels": channels, "activation": activation}
+    )
     model, history = train_autoencoder(
         data["train"], data["val"], arch, epochs, batch_size, lr, seed, patience, progress,
         device, **model_kw,
@@ -450,7 +469,13 @@ def encoder_train_main(
         "optimizer": f"Adam lr {lr}",
         "lr_schedule": "ReduceLROnPlateau(factor=0.5, patience=2) on validation MSE",
         "lr": lr,
-        "centring": "input - mean training frame (input_mean, stored with the weights)",
+        "centring": "input - mean training frame (input_mean, stored with the weights)"
+        + (
+            f", divided by input_scale = {float(model.input_scale):.6g} (std of the centred "
+            "training pixels, stored with the weights)"
+            if isinstance(model, ConvAutoencoder)
+            else ""
+        ),
         "xi_scaling": "xi_offset = code_min, xi_scale = code_max - code_min (training frames)",
         "collect_s": round(t1 - t0, 2),
         "train_s": round(t2 - t1, 2),
@@ -504,6 +529,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--max-repeat", type=int, default=8, help="longest action hold (steps)")
     p.add_argument("--code-activation", default="linear", help=", ".join(CODE_ACTIVATIONS))
+    p.add_argument(
+        "--channels",
+        default=",".join(map(str, CONV_CHANNELS)),
+        help="conv: the four channel counts, comma-separated",
+    )
+    p.add_argument("--activation", default="elu", help="conv: elu or relu")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
     p.add_argument("--device", default="cpu")
     p.add_argument("--no-progress", action="store_true")
@@ -514,6 +545,7 @@ def main(argv: list[str] | None = None) -> int:
             a.world, a.out, a.frames, a.epochs, a.seed, a.batch_size, a.lr,
             device=a.device, progress=not a.no_progress, code_activation=a.code_activation,
             arch=a.arch, held_out=a.held_out, patience=a.patience, max_repeat=a.max_repeat,
+            channels=tuple(int(c) for c in a.channels.split(",")), activation=a.activation,
         )  # fmt: skip
     except WorldError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -34,8 +34,9 @@ from biodream.worlds.base import WorldError
 
 WEIGHTS_FILE = "encoder.safetensors"
 CONFIG_FILE = "encoder.json"
-FORMAT_VERSION = 2
-"""2: ``arch``, ``output`` and the ``input_mean`` buffer (centring); 1 still loads."""
+FORMAT_VERSION = 3
+"""3: the conv arch's ``input_scale`` buffer and ``activation``; 2: ``arch``, ``output`` and
+the ``input_mean`` buffer (centring); 2 and 1 still load."""
 
 
 # --------------------------------------------------------------------------- interface
@@ -93,6 +94,9 @@ class RandomProjection(Encoder):
 
 CODE_ACTIVATIONS = ("linear", "tanh", "relu")
 ARCHS = ("paper", "conv")
+CONV_ACTIVATIONS = ("elu", "relu")
+CONV_CHANNELS = (8, 16, 32, 32)
+"""The conv arch's default channels (four stride-2 convolutions)."""
 
 
 def _code_activation(name: str) -> list[nn.Module]:
@@ -192,12 +196,17 @@ class ConvAutoencoder(_Centred):
     """A convolutional autoencoder with the same code size (arch ``conv``).
 
     The (H, W) frame, zero-padded to multiples of 16, goes through four 4×4 stride-2
-    convolutions (ReLU, ``channels``) and one linear layer to the code (``code_activation``);
-    the decoder mirrors it (a linear layer, four 4×4 stride-2 transposed convolutions, the
-    last linear) and crops back to (H, W). Inputs and outputs are flat (…, H·W) vectors,
-    centred like :class:`Autoencoder`'s (``output`` is always ``residual``). Weights:
-    PyTorch's default init, seeded from ``generator`` inside ``torch.random.fork_rng`` (the
-    global stream is left as it was).
+    convolutions (``activation``: ELU, or ReLU as in format-2 files; ``channels``) and one
+    linear layer to the code (``code_activation``); the decoder mirrors it (a linear layer,
+    four 4×4 stride-2 transposed convolutions, the last linear) and crops back to (H, W).
+    Inputs and outputs are flat (…, H·W) vectors, pixels in [0, 1], *standardised*:
+    ``encode(x) = encoder((x - input_mean) / input_scale)`` and ``decode(ξ) = input_mean +
+    input_scale · decoder(ξ)`` (``output`` is always ``residual``). ``input_scale`` (a
+    buffer, saved with the weights; 1 until a trainer sets it) is the std of the centred
+    training pixels. Without it (format 2: scale 1) centred Boxing pixels have std ≈ 0.07,
+    the code of a default-initialised net is ~1e-3 and the decoder learns to output the
+    mean frame and ignore it. Weights: PyTorch's default init, seeded from ``generator``
+    inside ``torch.random.fork_rng`` (the global stream is left as it was).
     """
 
     arch = "conv"
@@ -206,18 +215,23 @@ class ConvAutoencoder(_Centred):
         self,
         shape: tuple[int, int] = (210, 160),
         code: int = 36,
-        channels: tuple[int, ...] = (8, 16, 32, 32),
+        channels: tuple[int, ...] = CONV_CHANNELS,
         generator: torch.Generator | None = None,
         code_activation: str = "linear",
+        activation: str = "elu",
     ):
         super().__init__()
         if len(channels) != 4:
             raise ValueError(f"channels {tuple(channels)}: four are needed")
+        if activation not in CONV_ACTIVATIONS:
+            raise ValueError(f"activation {activation!r} (valid: {', '.join(CONV_ACTIVATIONS)})")
         self.shape = (int(shape[0]), int(shape[1]))
         self.n_in, self.code = self.shape[0] * self.shape[1], int(code)
         self.channels = c = tuple(int(k) for k in channels)
-        self.code_activation = code_activation
+        self.code_activation, self.activation = code_activation, activation
         self._init_centring(self.n_in, "residual")
+        self.register_buffer("input_scale", torch.ones(()))
+        A = {"elu": nn.ELU, "relu": nn.ReLU}[activation]
         H, W = (16 * math.ceil(s / 16) for s in self.shape)
         top, left = (H - self.shape[0]) // 2, (W - self.shape[1]) // 2
         self._crop = (top, left)
@@ -229,24 +243,24 @@ class ConvAutoencoder(_Centred):
                 torch.manual_seed(seed)
             self.encoder = nn.Sequential(
                 nn.Unflatten(-1, (1, *self.shape)), nn.ZeroPad2d(pad),
-                nn.Conv2d(1, c[0], 4, 2, 1), nn.ReLU(),
-                nn.Conv2d(c[0], c[1], 4, 2, 1), nn.ReLU(),
-                nn.Conv2d(c[1], c[2], 4, 2, 1), nn.ReLU(),
-                nn.Conv2d(c[2], c[3], 4, 2, 1), nn.ReLU(),
+                nn.Conv2d(1, c[0], 4, 2, 1), A(),
+                nn.Conv2d(c[0], c[1], 4, 2, 1), A(),
+                nn.Conv2d(c[1], c[2], 4, 2, 1), A(),
+                nn.Conv2d(c[2], c[3], 4, 2, 1), A(),
                 nn.Flatten(-3), nn.Linear(c[3] * h * w, self.code),
                 *_code_activation(code_activation),
             )  # fmt: skip
             self.decoder = nn.Sequential(
-                nn.Linear(self.code, c[3] * h * w), nn.ReLU(), nn.Unflatten(-1, (c[3], h, w)),
-                nn.ConvTranspose2d(c[3], c[2], 4, 2, 1), nn.ReLU(),
-                nn.ConvTranspose2d(c[2], c[1], 4, 2, 1), nn.ReLU(),
-                nn.ConvTranspose2d(c[1], c[0], 4, 2, 1), nn.ReLU(),
+                nn.Linear(self.code, c[3] * h * w), A(), nn.Unflatten(-1, (c[3], h, w)),
+                nn.ConvTranspose2d(c[3], c[2], 4, 2, 1), A(),
+                nn.ConvTranspose2d(c[2], c[1], 4, 2, 1), A(),
+                nn.ConvTranspose2d(c[1], c[0], 4, 2, 1), A(),
                 nn.ConvTranspose2d(c[0], 1, 4, 2, 1),
             )  # fmt: skip
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         lead = x.shape[:-1]
-        z = self.encoder((x - self.input_mean).reshape(-1, self.n_in))
+        z = self.encoder(((x - self.input_mean) / self.input_scale).reshape(-1, self.n_in))
         return z.reshape(*lead, self.code)
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
@@ -254,7 +268,7 @@ class ConvAutoencoder(_Centred):
         y = self.decoder(z.reshape(-1, self.code))
         (top, left), (H, W) = self._crop, self.shape
         y = y[:, 0, top : top + H, left : left + W].reshape(*lead, self.n_in)
-        return y + self.input_mean
+        return self.input_mean + self.input_scale * y
 
     def sizes(self) -> dict[str, Any]:
         return {
@@ -262,6 +276,7 @@ class ConvAutoencoder(_Centred):
             "shape": list(self.shape),
             "n_in": self.n_in,
             "channels": list(self.channels),
+            "activation": self.activation,
             "code": self.code,
             "code_activation": self.code_activation,
             "output": self.output,
@@ -277,7 +292,7 @@ def build_autoencoder(
     """The untrained autoencoder that ``sizes`` (a model's ``sizes()``) describes.
 
     Format-1 files have no ``arch``/``output``: they are ``paper`` with a ReLU code and a
-    sigmoid output (the defaults then).
+    sigmoid output (the defaults then). Format-2 conv files have no ``activation``: ReLU.
     """
     arch = sizes.get("arch", "paper")
     if arch == "paper":
@@ -296,6 +311,7 @@ def build_autoencoder(
             tuple(sizes["channels"]),
             generator,
             code_activation=sizes.get("code_activation", "linear"),
+            activation=sizes.get("activation", "relu"),
         )
     raise ValueError(f"arch {arch!r} (valid: {', '.join(ARCHS)})")
 
@@ -360,6 +376,8 @@ def load_encoder(path: str | Path) -> tuple[AnyAutoencoder, dict[str, Any]]:
         state = load_file(str(wfile))
         if config.get("format", 1) < 2:  # format 1: no centring buffer
             state.setdefault("input_mean", torch.zeros(model.n_in))
+        if isinstance(model, ConvAutoencoder) and config.get("format", 1) < 3:
+            state.setdefault("input_scale", torch.ones(()))  # format 2: no scaling
         model.load_state_dict(state)
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as err:
         raise WorldError(f"encoder {path}: broken file ({type(err).__name__}: {err})") from None

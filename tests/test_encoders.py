@@ -1,0 +1,101 @@
+"""The conv autoencoder learns (not the mean frame), keeps every code unit alive, round-trips."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from biodream.worlds.encoder_training import (
+    centred_std,
+    held_out_metrics,
+    mean_frame,
+    train_autoencoder,
+)
+from biodream.worlds.encoders import (
+    CONFIG_FILE,
+    AutoencoderEncoder,
+    ConvAutoencoder,
+    load_encoder,
+    save_encoder,
+)
+
+SHAPE = (32, 32)
+
+
+def blob_frames(n: int, seed: int) -> np.ndarray:
+    """(n, 32, 32) uint8: a dark background with a bright 6×6 blob at a random place."""
+    rng = np.random.default_rng(seed)
+    out = np.full((n, *SHAPE), 20, np.uint8)
+    for f, (r, c) in zip(out, rng.integers(0, 32 - 6, size=(n, 2)), strict=True):
+        f[r : r + 6, c : c + 6] = 230
+    return out
+
+
+@pytest.fixture(scope="module")
+def blob_conv():
+    """A conv AE (channels 4-8-8-8, code 4) on 384 blob frames, 10 epochs (about 7 s)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # tiny convolutions: more threads only contend
+    train, val = blob_frames(384, 0), blob_frames(64, 1)
+    model, history = train_autoencoder(
+        train, val, "conv", epochs=10, batch_size=16, lr=3e-3, seed=0, patience=10,
+        progress=False, code=4, channels=(4, 8, 8, 8),
+    )  # fmt: skip
+    torch.set_num_threads(threads)
+    return model, history, train
+
+
+def test_conv_learns_the_blob_not_the_mean_frame(blob_conv):
+    model, history, train = blob_conv
+    test = blob_frames(128, 2)
+    m = held_out_metrics(model, train, test)
+    # 0.34 here; the format-2 conv (ReLU, unscaled input) stays at the mean frame: 1.000
+    assert m["ratio"] < 0.6, m["ratio"]
+    assert m["n_dead"] == 0, m["dead_units"]
+    assert min(m["code_std_over_range"]) > 0.02
+    assert history["val_mse"][-1] < 0.7 * history["val_mse"][0]
+    # standardised input: input_scale is the std of the centred training pixels
+    mean = mean_frame(train)
+    assert float(model.input_scale) == pytest.approx(centred_std(train, mean), rel=1e-5)
+    np.testing.assert_allclose(model.input_mean.numpy(), mean, rtol=1e-6)
+
+
+def test_conv_save_load_round_trip(blob_conv, tmp_path):
+    model, _, train = blob_conv
+    save_encoder(tmp_path / "enc", model, {"note": "blob"})
+    loaded, meta = load_encoder(tmp_path / "enc")
+    assert meta == {"note": "blob"} and isinstance(loaded, ConvAutoencoder)
+    assert loaded.sizes() == model.sizes() and loaded.activation == "elu"
+    assert float(loaded.input_scale) == float(model.input_scale) != 1.0
+    x = train[:7].reshape(7, -1) / 255.0
+    a, b = AutoencoderEncoder(model), AutoencoderEncoder(loaded)
+    np.testing.assert_array_equal(a.encode(x), b.encode(x))
+    np.testing.assert_array_equal(a.decode(a.encode(x)), b.decode(b.encode(x)))
+
+
+def test_format_2_conv_file_loads_unscaled_with_relu(tmp_path):
+    old = ConvAutoencoder(
+        SHAPE, 3, (2, 2, 2, 2), torch.Generator().manual_seed(0), activation="relu"
+    )
+    save_encoder(tmp_path / "old", old, {})
+    cfg_file = tmp_path / "old" / CONFIG_FILE
+    cfg = json.loads(cfg_file.read_text())
+    cfg["format"] = 2
+    del cfg["sizes"]["activation"]
+    cfg_file.write_text(json.dumps(cfg))
+    from safetensors.torch import load_file, save_file
+
+    w = tmp_path / "old" / "encoder.safetensors"
+    state = load_file(str(w))
+    del state["input_scale"]
+    save_file(state, str(w))
+    loaded, _ = load_encoder(tmp_path / "old")
+    assert loaded.activation == "relu" and float(loaded.input_scale) == 1.0
+    x = torch.rand(2, SHAPE[0] * SHAPE[1])
+    with torch.no_grad():
+        torch.testing.assert_close(loaded(x), old(x), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="activation"):
+        ConvAutoencoder(SHAPE, 3, (2, 2, 2, 2), activation="tanh")
