@@ -284,7 +284,7 @@ def test_sparse_agent_input_notices_a_changed_W():
     agent.step(x)
     s_hat = agent.lif.d_s * before.s_hat + (1 - agent.lif.d_s) * before.s
     want = torch.bmm(agent.W, s_hat.unsqueeze(-1)).squeeze(-1)
-    torch.testing.assert_close(agent.state.rec, want)
+    torch.testing.assert_close(agent.state.Ws_hat, want)
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float64"])

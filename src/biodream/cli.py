@@ -659,11 +659,9 @@ def cmd_train(a: argparse.Namespace) -> int:
     return 0
 
 
-def _reward_plot(run_dir: Path) -> Path | None:
-    try:
-        from .figures import plot_run
-    except ImportError:
-        return None
+def _reward_plot(run_dir: Path) -> Path:
+    from .figures import plot_run  # matplotlib: imported only when a run is drawn
+
     return plot_run(run_dir)
 
 

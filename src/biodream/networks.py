@@ -98,7 +98,7 @@ class SpikingModule:
         self.sparse = False  # W ŝ by its recursion while W is fixed (subclasses decide)
         self._W_T: torch.Tensor | None = None  # Wᵀ contiguous, for the sparse input
         self._W_T_key: tuple[int, ...] = ()  # the _w_key() of the W that _W_T was made from
-        self._rec_key: tuple[int, ...] | None = None  # the _w_key() when state.rec was computed
+        self._Ws_hat_key: tuple[int, ...] | None = None  # _w_key() when state.Ws_hat was made
         self._n_updates = 0  # bumped by every learning step on W
         self.state = self.reset()
 
@@ -107,7 +107,7 @@ class SpikingModule:
 
     def reset(self) -> LIFState:
         """v = V_0, s = ŝ = s̄ = e = 0 (start of every episode and dream)."""
-        self._rec_key = None  # rec = W ŝ = 0 holds for every W
+        self._Ws_hat_key = None  # Ws_hat = W ŝ = 0 holds for every W
         self.state = lif_init(self.B, self.N, self.lif, device=self.device, dtype=self.dtype)
         return self.state
 
@@ -118,31 +118,31 @@ class SpikingModule:
         return (self.W.data_ptr(), self.W._version, self._n_updates)
 
     def step(
-        self, x: torch.Tensor, u: torch.Tensor | None = None, rec: torch.Tensor | None = None
+        self, x: torch.Tensor, u: torch.Tensor | None = None, Ws_hat: torch.Tensor | None = None
     ) -> LIFState:
-        """Advance Δt with input I = W_in x, x (B, n_in); ``rec``: W ŝ if already known.
+        """Advance Δt with input I = W_in x, x (B, n_in); ``Ws_hat``: W ŝ if already known.
 
         Sparse: W ŝ by the recursion of :func:`biodream.neurons.recurrent_input` while W is
         the one of the last step. Wᵀ is copied once per new W, on its second step (a
         one-step W, as in short plans, takes the dense product instead of the copy)."""
         key = self._w_key()
-        if self.sparse and rec is None and self._rec_key in (None, key):
-            if self._W_T_key != key and self._rec_key == key:
+        if self.sparse and Ws_hat is None and self._Ws_hat_key in (None, key):
+            if self._W_T_key != key and self._Ws_hat_key == key:
                 self._W_T = self.W.transpose(1, 2).contiguous()
                 self._W_T_key = key
             if self._W_T_key == key and self._W_T is not None:
-                rec = recurrent_input(self.state, self._W_T, self.lif)
-        self._rec_key = key
+                Ws_hat = recurrent_input(self.state, self._W_T, self.lif)
+        self._Ws_hat_key = key
         I = torch.bmm(self.W_in, x.unsqueeze(-1)).squeeze(-1)
-        self.state = lif_step(self.state, self.W, I, self.lif, u, rec)
+        self.state = lif_step(self.state, self.W, I, self.lif, u, Ws_hat)
         return self.state
 
     def snapshot(self) -> tuple:
         """The dynamic state, to :meth:`restore` after an imagined excursion (planning)."""
-        return self.state, self._rec_key
+        return self.state, self._Ws_hat_key
 
     def restore(self, snap: tuple) -> None:
-        self.state, self._rec_key = snap
+        self.state, self._Ws_hat_key = snap
 
     def p(self) -> torch.Tensor:
         """Pseudo-derivative at the current v, (B, N)."""
@@ -308,7 +308,7 @@ class WorldModel(SpikingModule):
         else:
             W, R_xi, R_r = (self.W, c.lr_W), (self.R_xi, c.lr_R_xi), (self.R_r, c.lr_R_r)
             self.opt, self.fused = BatchedAdam({"W": W, "R_xi": R_xi, "R_r": R_r}, adam), None
-        self._rec_next: torch.Tensor | None = None
+        self._Ws_hat_next: torch.Tensor | None = None
         self._eye = torch.eye(K, device=device, dtype=dtype) * c.c_a
 
     def predict(
@@ -316,8 +316,8 @@ class WorldModel(SpikingModule):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Step on [c_a onehot(a), ξ_in]; returns Δξ̂ (B, D) and r̂ (B,)."""
         x = torch.cat([self._eye[action], xi_in], dim=-1)
-        rec, self._rec_next = self._rec_next, None
-        s = self.step(x, u_spike, rec)
+        Ws_hat, self._Ws_hat_next = self._Ws_hat_next, None
+        s = self.step(x, u_spike, Ws_hat)
         dxi_hat = torch.bmm(self.R_xi, s.s_bar.unsqueeze(-1)).squeeze(-1)
         r_hat = torch.bmm(self.R_r, s.s_bar.unsqueeze(-1)).reshape(self.B)
         return dxi_hat, r_hat
@@ -355,20 +355,20 @@ class WorldModel(SpikingModule):
             p = self.lif
             s_hat_next = p.d_s * st.s_hat + (1.0 - p.d_s) * st.s
             f = ModelFactors(post, st.e, st.s_bar, eps_xi, eps_r)
-            self._rec_next = self.opt.step(f, s_hat_next, mask)
+            self._Ws_hat_next = self.opt.step(f, s_hat_next, mask)
         self._n_updates += 1
 
     def reset(self) -> LIFState:
         """As :meth:`SpikingModule.reset`, and r* = 0 (the reward trace of awake learning)."""
-        self._rec_next = None
+        self._Ws_hat_next = None
         self.r_star = torch.zeros(self.B, device=self.device, dtype=self.dtype)
         return super().reset()
 
     def snapshot(self) -> tuple:
-        return (*super().snapshot(), self._rec_next)
+        return (*super().snapshot(), self._Ws_hat_next)
 
     def restore(self, snap: tuple) -> None:
-        *base, self._rec_next = snap
+        *base, self._Ws_hat_next = snap
         super().restore(tuple(base))
 
 

@@ -10,7 +10,7 @@ Pure functions over a :class:`LIFState` of (B, N) tensors. One step, in the auth
 
 with d_x = exp(-Δt/τ_x).  Since ŝ is linear in s, so is its recurrent input: while W is
 fixed, W ŝ_t = d_s W ŝ_{t-1} + (1 - d_s) W s_{t-1}, and W s is a sum over the few neurons
-that spiked (:func:`spike_input`).  The state keeps ``rec`` = W ŝ for that recursion.
+that spiked (:func:`spike_input`).  The state keeps ``Ws_hat`` = W ŝ for that recursion.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ class LIFState(NamedTuple):
     s_hat: torch.Tensor
     e: torch.Tensor
     s_bar: torch.Tensor
-    rec: torch.Tensor
+    Ws_hat: torch.Tensor
     """W ŝ, the recurrent input of the last step (zero at the start)."""
 
 
@@ -68,7 +68,7 @@ def lif_init(B: int, N: int, p: LIFParameters, *, device=None, dtype=None) -> LI
     """State at the start of an episode or dream: v = V_0, s = ŝ = s̄ = e = 0."""
     z = torch.zeros(B, N, device=device, dtype=dtype)
     return LIFState(
-        v=torch.full_like(z, p.V_0), s=z, s_hat=z.clone(), e=z.clone(), s_bar=z.clone(), rec=z
+        v=torch.full_like(z, p.V_0), s=z, s_hat=z.clone(), e=z.clone(), s_bar=z.clone(), Ws_hat=z
     )
 
 
@@ -78,7 +78,7 @@ def lif_step(
     I: torch.Tensor,
     p: LIFParameters,
     u: torch.Tensor | None = None,
-    rec: torch.Tensor | None = None,
+    Ws_hat: torch.Tensor | None = None,
 ) -> LIFState:
     """One Δt of the module: the five updates of SPEC §2 in order.
 
@@ -87,12 +87,12 @@ def lif_step(
         W: recurrent weights (B, N, N), ``W[b, i, j]`` from j to i, zero diagonal.
         I: external input current (B, N).
         u: uniforms (B, N) for stochastic spiking (needed only when ``p.stochastic``).
-        rec: W ŝ when the caller already has it (a fused learning pass computes it).
+        Ws_hat: W ŝ when the caller already has it (a fused learning pass computes it).
     """
     s_hat = p.d_s * state.s_hat + (1.0 - p.d_s) * state.s
-    if rec is None:
-        rec = torch.bmm(W, s_hat.unsqueeze(-1)).squeeze(-1)
-    v = p.d_m * state.v + (1.0 - p.d_m) * (rec + I + p.h) - p.w_res * state.s
+    if Ws_hat is None:
+        Ws_hat = torch.bmm(W, s_hat.unsqueeze(-1)).squeeze(-1)
+    v = p.d_m * state.v + (1.0 - p.d_m) * (Ws_hat + I + p.h) - p.w_res * state.s
     e = p.d_m * state.e + (1.0 - p.d_m) * s_hat
     if p.stochastic:
         if u is None:
@@ -101,7 +101,7 @@ def lif_step(
     else:
         s = (v > p.v_th).to(v.dtype)
     s_bar = p.d_ro * state.s_bar + (1.0 - p.d_ro) * s
-    return LIFState(v=v, s=s, s_hat=s_hat, e=e, s_bar=s_bar, rec=rec)
+    return LIFState(v=v, s=s, s_hat=s_hat, e=e, s_bar=s_bar, Ws_hat=Ws_hat)
 
 
 def spike_input(W_T: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
@@ -115,7 +115,7 @@ def spike_input(W_T: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
 
 def recurrent_input(state: LIFState, W_T: torch.Tensor, p: LIFParameters) -> torch.Tensor:
     """W ŝ of the next step from the last one, W fixed: d_s W ŝ + (1 - d_s) W s."""
-    return p.d_s * state.rec + (1.0 - p.d_s) * spike_input(W_T, state.s)
+    return p.d_s * state.Ws_hat + (1.0 - p.d_s) * spike_input(W_T, state.s)
 
 
 def pseudo_derivative(v: torch.Tensor, p: LIFParameters) -> torch.Tensor:
