@@ -206,6 +206,13 @@ def _single(panel: Panel, run_dir: Path) -> Path:
 # --------------------------------------------------------------------------- figures
 
 
+def _finish(fig: Any, ax: Any, panel: Panel, run_dir: Path) -> list[Path]:
+    """Title, legend, and ``run_dir/<panel>.png`` / ``.pdf`` of a comparison panel."""
+    ax.set_title(panel.title, fontsize=8)
+    ax.legend(fontsize=7, frameon=False)
+    return save(fig, Path(run_dir) / panel.name)
+
+
 def plot_curves(panel: Panel, run_dir: Path) -> list[Path]:
     """Fig 2C-E, 3C, Pong pixels, 4A: reward vs interactions, one curve set per condition."""
     dirs = _present(panel, run_dir)
@@ -221,9 +228,7 @@ def plot_curves(panel: Panel, run_dir: Path) -> list[Path]:
         ax.set_ylim(*panel.extra["ylim"])
     ax.set_xlabel(f"interactions (x {stats.INTERACTION_UNIT:,})")
     ax.set_ylabel(f"reward per game (mean of {stats.BLOCK})")
-    ax.set_title(panel.title, fontsize=8)
-    ax.legend(fontsize=7, frameon=False)
-    return save(fig, Path(run_dir) / panel.name)
+    return _finish(fig, ax, panel, run_dir)
 
 
 def plot_final_vs_nfut(panel: Panel, run_dir: Path) -> list[Path]:
@@ -248,9 +253,7 @@ def plot_final_vs_nfut(panel: Panel, run_dir: Path) -> list[Path]:
         ax.set_xticks(n, [str(int(v)) for v in n])
     ax.set_xlabel(r"$n_{fut}$")
     ax.set_ylabel(f"final reward (last {stats.FINAL_GAMES} games)")
-    ax.set_title(panel.title, fontsize=8)
-    ax.legend(fontsize=7, frameon=False)
-    return save(fig, Path(run_dir) / panel.name)
+    return _finish(fig, ax, panel, run_dir)
 
 
 def plot_raster(panel: Panel, run_dir: Path) -> list[Path]:
