@@ -26,7 +26,7 @@ from safetensors.torch import load_file
 
 from .config import Config
 from .networks import STATE_TENSORS
-from .phases import GameResult, System, awake, branch, dream
+from .phases import GameResult, Streams, System, awake, branch, dream
 from .recording import Recorder
 from .runs import (
     RunDir,
@@ -46,8 +46,6 @@ class TrainingDiverged(RuntimeError):
 
 def build_system(cfg: Config) -> System:
     """The B realizations of ``cfg``: worlds seeded from (seed, realization), networks."""
-    from .phases import Streams
-
     torch.set_flush_denormal(cfg.flush_denormal)  # process-wide; a no-op where unsupported
     streams = Streams(cfg.seed, [cfg.realization_offset + b for b in range(cfg.realizations)])
     _check_memory(cfg)
