@@ -32,7 +32,8 @@ class _Strict(BaseModel):
     @classmethod
     def _no_bool_as_number(cls, value: Any, info: ValidationInfo) -> Any:
         """``--set model.lr_W=true`` is a mistake, not 1.0: true/false only for flags."""
-        if isinstance(value, bool) and cls.model_fields[info.field_name].annotation is not bool:
+        field = cls.model_fields.get(info.field_name or "")
+        if isinstance(value, bool) and field is not None and field.annotation is not bool:
             raise ValueError("expected a number or a name, not true/false")
         return value
 

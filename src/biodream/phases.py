@@ -64,6 +64,8 @@ class System:
     F_carry: tuple[torch.Tensor, torch.Tensor] | None = None  # traces F a dream inherits
     game_inputs: tuple[torch.Tensor, torch.Tensor, np.ndarray] | None = None
     """``phases.dream_branch``: the last game's ξ (S+1, B, D), actions (S, B), agent steps (B,)."""
+    exact_world: bool = True
+    """False once a resumed world could not be restored and restarted from its seed."""
 
     @classmethod
     def build(cls, cfg: Config, spec: WorldSpec, worlds: list[World]) -> System:

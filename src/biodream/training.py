@@ -13,7 +13,7 @@ import json
 import math
 import os
 import signal
-import sys as _sys
+import sys
 import time
 from collections import deque
 from collections.abc import Callable
@@ -99,7 +99,7 @@ def _digest(t: dict[str, torch.Tensor], meta: dict[str, str]) -> str:
     return h.hexdigest()
 
 
-def save_checkpoint(run: RunDir, sys: System, games_done: int) -> None:
+def save_checkpoint(run: RunDir, system: System, games_done: int) -> None:
     """Everything needed to go on after ``games_done`` games, written atomically.
 
     ``state.safetensors`` is written to a temporary file and renamed, so a kill leaves
@@ -109,16 +109,16 @@ def save_checkpoint(run: RunDir, sys: System, games_done: int) -> None:
     """
     t: dict[str, torch.Tensor] = {}
     for mod_name, names in STATE_TENSORS.items():
-        mod = getattr(sys, mod_name)
+        mod = getattr(system, mod_name)
         for n in names:
             t[f"{mod_name}.{n}"] = getattr(mod, n)
         for k, v in mod.state_tensors().items():
             t[f"{mod_name}.{k}"] = v
-    t["xi_min"], t["xi_max"], t["xi_start"] = sys.xi_min, sys.xi_max, sys.xi_start
-    t["interactions"] = torch.as_tensor(sys.interactions)
-    t.update(sys.extra_tensors())  # issue-15 options' state (none when they are off)
-    exact = getattr(sys, "exact_world", True)  # False once a world restarted from its seed
-    for b, w in enumerate(sys.worlds):
+    t["xi_min"], t["xi_max"], t["xi_start"] = system.xi_min, system.xi_max, system.xi_start
+    t["interactions"] = torch.as_tensor(system.interactions)
+    t.update(system.extra_tensors())  # issue-15 options' state (none when they are off)
+    exact = system.exact_world  # False once a world restarted from its seed
+    for b, w in enumerate(system.worlds):
         try:
             t[f"world.{b}"] = torch.frombuffer(bytearray(w.get_state()), dtype=torch.uint8)
         except NotImplementedError:
@@ -137,8 +137,8 @@ def save_checkpoint(run: RunDir, sys: System, games_done: int) -> None:
     )
 
 
-def load_checkpoint(run: RunDir, sys: System, trust_pickle: bool = False) -> int:
-    """Restore ``sys`` from the run's checkpoint; returns the number of games done.
+def load_checkpoint(run: RunDir, system: System, trust_pickle: bool = False) -> int:
+    """Restore ``system`` from the run's checkpoint; returns the number of games done.
 
     Refused (:class:`RunError`): a file that does not parse, a missing or wrong checksum,
     a config hash other than config.json's. A world state only unpickling could restore
@@ -170,7 +170,7 @@ def load_checkpoint(run: RunDir, sys: System, trust_pickle: bool = False) -> int
         raise RunError(f"{path}: games_done {games_done} outside 0..{run.cfg.games}")
     try:
         for mod_name, names in STATE_TENSORS.items():
-            mod = getattr(sys, mod_name)
+            mod = getattr(system, mod_name)
             for n in names:
                 getattr(mod, n).copy_(t[f"{mod_name}.{n}"])
             prefix = f"{mod_name}."
@@ -178,18 +178,18 @@ def load_checkpoint(run: RunDir, sys: System, trust_pickle: bool = False) -> int
                 {k[len(prefix) :]: v for k, v in t.items() if k.startswith(prefix)}
             )
         for name in ("xi_min", "xi_max", "xi_start"):
-            getattr(sys, name).copy_(t[name])
-        sys.interactions = t["interactions"].numpy().astype(np.int64).copy()
-        sys.load_extra_tensors(t)
-        sys.exact_world = meta.get("exact_world") == "True"
-        for b, w in enumerate(sys.worlds):
+            getattr(system, name).copy_(t[name])
+        system.interactions = t["interactions"].numpy().astype(np.int64).copy()
+        system.load_extra_tensors(t)
+        system.exact_world = meta.get("exact_world") == "True"
+        for b, w in enumerate(system.worlds):
             if f"world.{b}" in t:
                 state = bytes(t[f"world.{b}"].numpy().tobytes())
                 try:
                     w.set_state(state)
                 except UntrustedState as err:
-                    print(f"biodream: note: {err}; it restarts from its seed", file=_sys.stderr)
-                    sys.exact_world = False
+                    print(f"biodream: note: {err}; it restarts from its seed", file=sys.stderr)
+                    system.exact_world = False
     except (KeyError, RuntimeError, ValueError, TypeError) as err:
         raise RunError(f"{path}: checkpoint does not match this run ({err})") from None
     return games_done
@@ -198,7 +198,7 @@ def load_checkpoint(run: RunDir, sys: System, trust_pickle: bool = False) -> int
 # ----------------------------------------------------------------------------- the loop
 
 
-def _rows(cfg: Config, sys: System, game: int, res: GameResult, dream_ret) -> list[dict]:
+def _rows(cfg: Config, system: System, game: int, res: GameResult, dream_ret) -> list[dict]:
     rows = []
     for b in range(cfg.realizations):
         rows.append(
@@ -206,7 +206,7 @@ def _rows(cfg: Config, sys: System, game: int, res: GameResult, dream_ret) -> li
                 "realization": cfg.realization_offset + b,
                 "seed": cfg.seed,
                 "game": game,
-                "interactions": int(sys.interactions[b]),
+                "interactions": int(system.interactions[b]),
                 "reward": float(res.reward[b]),
                 "model_xi_error": float(res.model_xi_error[b]),
                 "model_r_error": float(res.model_r_error[b]),
@@ -223,13 +223,13 @@ def _rows(cfg: Config, sys: System, game: int, res: GameResult, dream_ret) -> li
     return rows
 
 
-def _check_finite(sys: System, game: int) -> None:
+def _check_finite(system: System, game: int) -> None:
     """Every learned tensor still finite. A NaN or ±inf anywhere makes the sum non-finite
     (one read pass, 20x faster than ``isfinite(w).all()``); a sum that overflowed is told
     apart by the exact test."""
     for mod_name, names in STATE_TENSORS.items():
         for n in names:
-            w = getattr(getattr(sys, mod_name), n)
+            w = getattr(getattr(system, mod_name), n)
             if not bool(torch.isfinite(w.sum())) and not bool(torch.isfinite(w).all()):
                 raise TrainingDiverged(
                     f"game {game}: {mod_name}.{n} became NaN or infinite "
@@ -237,28 +237,28 @@ def _check_finite(sys: System, game: int) -> None:
                 )
 
 
-def play_game(sys: System, game: int, run: RunDir | None = None):
+def play_game(system: System, game: int, run: RunDir | None = None):
     """One awake game and its dreams; records the game (and its first dream) if asked."""
-    cfg = sys.cfg
-    record = game in cfg.record and run is not None
-    rec = Recorder() if record else None
-    res = awake(sys, game, rec)
-    if rec is not None:
-        rec.save(run.records / f"game_{game}.npz")
+    cfg = system.cfg
+    records = run.records if run is not None and game in cfg.record else None
+    rec = Recorder() if records is not None else None
+    res = awake(system, game, rec)
+    if rec is not None and records is not None:
+        rec.save(records / f"game_{game}.npz")
     dream_ret = None
     ph = cfg.phases
     if (ph.n_dreams or ph.dream_branch) and game >= cfg.agent.start_learn:
         dream_ret = np.zeros(cfg.realizations)
         res.dream_env_steps = np.zeros(cfg.realizations, np.int64)
         for k in range(cfg.phases.n_dreams):
-            drec = Recorder() if record and k == 0 else None
-            ret, env_steps = dream(sys, game, k, drec)
+            drec = Recorder() if records is not None and k == 0 else None
+            ret, env_steps = dream(system, game, k, drec)
             dream_ret += ret
             res.dream_env_steps += env_steps.astype(np.int64)
-            if drec is not None:
-                drec.save(run.records / f"dream_{game}.npz")
+            if drec is not None and records is not None:
+                drec.save(records / f"dream_{game}.npz")
         for k in range(ph.dream_branch):  # short dreams from the game's real states
-            dream_ret += branch(sys, game, k)
+            dream_ret += branch(system, game, k)
     return res, dream_ret
 
 
@@ -280,8 +280,8 @@ def train(
     if run.done:
         return run.path
     check_plan(cfg)
-    sys = build_system(cfg)  # a bad world option fails here, before anything is written
-    for w in sys.worlds:
+    system = build_system(cfg)  # a bad world option fails here, before anything is written
+    for w in system.worlds:
         if hasattr(w, "trust_pickle"):
             w.trust_pickle = trust_pickle
     with lock_run(run.path):  # one writer per run directory
@@ -289,7 +289,7 @@ def train(
         if run.done:
             return run.path
         (run.path / "DONE").unlink(missing_ok=True)  # one that the run does not back
-        return _play_games(run, sys, progress, resume, on_rows, trust_pickle)
+        return _play_games(run, system, progress, resume, on_rows, trust_pickle)
 
 
 def check_plan(cfg: Config) -> None:
@@ -303,11 +303,11 @@ def check_plan(cfg: Config) -> None:
         )
 
 
-def _play_games(run: RunDir, sys: System, progress, resume, on_rows, trust_pickle) -> Path:
+def _play_games(run: RunDir, system: System, progress, resume, on_rows, trust_pickle) -> Path:
     """The games of :func:`train`, under the run's lock."""
     cfg = run.cfg
     run.write_config()
-    start = load_checkpoint(run, sys, trust_pickle) if resume else 0
+    start = load_checkpoint(run, system, trust_pickle) if resume else 0
     run.truncate_metrics(start)
     clock = TrainingClock(run.path / "timing.json", start)
     bar = None
@@ -334,9 +334,9 @@ def _play_games(run: RunDir, sys: System, progress, resume, on_rows, trust_pickl
     game = start
     try:
         for game in range(start, cfg.games):
-            res, dream_ret = play_game(sys, game, run)
-            _check_finite(sys, game)
-            rows = _rows(cfg, sys, game, res, dream_ret)
+            res, dream_ret = play_game(system, game, run)
+            _check_finite(system, game)
+            rows = _rows(cfg, system, game, res, dream_ret)
             run.append_metrics(rows)
             if on_rows is not None:
                 on_rows(rows)
@@ -346,11 +346,11 @@ def _play_games(run: RunDir, sys: System, progress, resume, on_rows, trust_pickl
                 bar.set_postfix(reward=f"{np.mean(recent):+.2f}")
             stopping = stop["now"]  # read once: a Ctrl-C from here on stops after the next game
             if (game + 1) % cfg.checkpoint_every == 0 or game + 1 == cfg.games or stopping:
-                save_checkpoint(run, sys, game + 1)
+                save_checkpoint(run, system, game + 1)
                 clock.write(game + 1)
             if stopping:
                 raise KeyboardInterrupt
-        save_weights(run, sys)
+        save_weights(run, system)
         run.mark_done()
     finally:
         if bar is not None:
@@ -393,12 +393,12 @@ class TrainingClock:
         atomic_write_text(self.path, text + "\n")
 
 
-def save_weights(run: RunDir, sys: System) -> None:
+def save_weights(run: RunDir, system: System) -> None:
     t = {}
     for mod_name, names in STATE_TENSORS.items():
         for n in names:
-            t[f"{mod_name}.{n}"] = getattr(getattr(sys, mod_name), n)
-    t["xi_min"], t["xi_max"] = sys.xi_min, sys.xi_max  # the range dreams start in
+            t[f"{mod_name}.{n}"] = getattr(getattr(system, mod_name), n)
+    t["xi_min"], t["xi_max"] = system.xi_min, system.xi_max  # the range dreams start in
     atomic_save_tensors(run.path / "weights.safetensors", t)
 
 
