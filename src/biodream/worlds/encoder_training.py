@@ -58,6 +58,7 @@ from biodream.worlds.encoders import (
     AnyAutoencoder,
     Autoencoder,
     ConvAutoencoder,
+    load_encoder,
     save_encoder,
 )
 
@@ -223,6 +224,7 @@ def train_autoencoder(
     patience: int = 5,
     progress: bool = True,
     device: str = "cpu",
+    init: AnyAutoencoder | None = None,
     **model_kw: Any,
 ) -> tuple[AnyAutoencoder, dict[str, Any]]:
     """Train an autoencoder on uint8 frames ``train`` (n, H, W), early-stopped on ``val``.
@@ -241,6 +243,11 @@ def train_autoencoder(
     model.input_mean.copy_(torch.as_tensor(mean))
     if isinstance(model, ConvAutoencoder):
         model.input_scale.fill_(max(centred_std(train, mean), 1e-6))
+    if init is not None:  # warm start: its weights; centring and scaling from ``train``
+        if init.sizes() != model.sizes():
+            raise WorldError(f"init encoder {init.sizes()} does not match {model.sizes()}")
+        buffers = {k: v for k, v in model.state_dict().items() if k.startswith("input_")}
+        model.load_state_dict({**init.state_dict(), **buffers})
     model.to(device)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=2)
@@ -407,6 +414,7 @@ def encoder_train_main(
     patience: int = 5,
     max_repeat: int = 8,
     activation: str = "elu",
+    init: str | Path | None = None,
 ) -> dict[str, Any]:
     """Collect frames of ``world``, train (see the module doc), save to ``out``, report.
 
@@ -432,6 +440,7 @@ def encoder_train_main(
         print("note: a ReLU code can leave dead code units (--code-activation linear avoids it)")
     seeds = {"train": seed, "val": seed + VAL_SEED_OFFSET, "test": seed + TEST_SEED_OFFSET}
     origin = provenance()  # the code that runs: read before the (long) training
+    start = load_encoder(init)[0] if init is not None else None
     t0 = time.perf_counter()
     data = {
         k: collect_frames(game, frames if k == "train" else n_held, s, max_repeat)
@@ -444,7 +453,7 @@ def encoder_train_main(
     )
     model, history = train_autoencoder(
         data["train"], data["val"], arch, epochs, batch_size, lr, seed, patience, progress,
-        device, **model_kw,
+        device, start, **model_kw,
     )  # fmt: skip
     t2 = time.perf_counter()
     metrics = held_out_metrics(model, data["train"], data["test"])
@@ -477,6 +486,7 @@ def encoder_train_main(
             else ""
         ),
         "xi_scaling": "xi_offset = code_min, xi_scale = code_max - code_min (training frames)",
+        "init": None if init is None else str(init),
         "collect_s": round(t1 - t0, 2),
         "train_s": round(t2 - t1, 2),
     }
@@ -535,6 +545,7 @@ def main(argv: list[str] | None = None) -> int:
         help="conv: the four channel counts, comma-separated",
     )
     p.add_argument("--activation", default="elu", help="conv: elu or relu")
+    p.add_argument("--init", default=None, help="warm start from this encoder's weights")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
     p.add_argument("--device", default="cpu")
     p.add_argument("--no-progress", action="store_true")
@@ -546,6 +557,7 @@ def main(argv: list[str] | None = None) -> int:
             device=a.device, progress=not a.no_progress, code_activation=a.code_activation,
             arch=a.arch, held_out=a.held_out, patience=a.patience, max_repeat=a.max_repeat,
             channels=tuple(int(c) for c in a.channels.split(",")), activation=a.activation,
+            init=a.init,
         )  # fmt: skip
     except WorldError as err:
         print(f"error: {err}", file=sys.stderr)
