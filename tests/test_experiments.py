@@ -92,7 +92,9 @@ def test_protocols_match_the_paper():
     assert {x.world for x in _cfgs("pong-pixels").values()} == {"pong-pixels"}
     a4 = list(_cfgs("fig4a").values())
     assert {x.world for x in a4} == {"boxing-pixels"}
-    assert sorted((x.phases.n_dreams, x.phases.n_fut) for x in a4) == [(0, 0), (0, 1), (1, 0)]
+    assert sorted((x.phases.n_dreams, x.phases.n_fut) for x in a4) == [
+        (0, 0), (0, 1), (0, 8), (1, 0)
+    ]  # fmt: skip
     (b3,) = _cfgs("fig3b").values()
     assert b3.phases.n_fut > 0
     for name in ("fig1d", "fig2a", "fig2b", "fig4b"):

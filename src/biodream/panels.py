@@ -250,8 +250,11 @@ PANELS: dict[str, Panel] = {
                 "no dreaming": [_NO_DREAM, "phases.n_fut=0"],
                 "dreaming": [_DREAM, "phases.n_fut=0"],
                 "planning n_fut=1": [_NO_DREAM, "phases.n_fut=1"],
+                "planning n_fut=8": [_NO_DREAM, "phases.n_fut=8"],
             },
             plot="curves",
+            # the caption: "as a function of number of planning steps": the two ends of Fig
+            # 3D's n_fut = 1, 2, 4, 8
         ),
         _curves(
             "dream-variants",
