@@ -359,3 +359,10 @@ def test_bench_trend_smoke(tmp_path):
     assert "not a run directory" in one_line_error(run("bench", "--trend", str(tmp_path / "x")))
     (d / "checkpoint" / "state.safetensors").unlink()
     assert "no checkpoint" in one_line_error(run("bench", "--trend", str(d)))
+
+
+def test_encoder_train_refuses_bad_training_options():
+    assert "must be > 0" in one_line_error(run("encoder", "train", "--lr", "0"))
+    assert "must be >= 1" in one_line_error(run("encoder", "train", "--batch-size", "0"))
+    p = run("encoder", "train", "--help")
+    assert "conv (default)" in " ".join(p.stdout.split()) and "--init" in p.stdout

@@ -79,6 +79,16 @@ def _positive(text: str) -> int:
     return v
 
 
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number (got {text!r})") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
+    return v
+
+
 @dataclass(frozen=True)
 class ConfigFlag:
     """A flag that sets config keys: ``--games 3`` is ``--set games=3``. Its help is the
@@ -479,8 +489,14 @@ def _encoder_parser(sub) -> None:
     et.add_argument(
         "--arch",
         choices=["paper", "conv"],
-        default="paper",
-        help="paper: fully connected 33600-128-64-36-64-128-33600; conv: convolutional, 36-d code",
+        default="conv",
+        help="conv (default): convolutional, 36-d code, standardised input, ELU (held-out MSE "
+        "0.30 x the mean frame's); paper: the paper's fully connected 33600-128-64-36-64-128-33600",
+    )
+    et.add_argument("--batch-size", type=_positive, default=64, help="frames per Adam step")
+    et.add_argument("--lr", type=_positive_float, default=1e-3, help="Adam learning rate")
+    et.add_argument(
+        "--init", default=None, metavar="DIR", help="start from the weights of a saved encoder"
     )
     et.add_argument(
         "--patience", type=_positive, default=5, help="early stopping: epochs without improvement"
@@ -936,6 +952,9 @@ def cmd_encoder(a: argparse.Namespace) -> int:
         code_activation=a.code_activation,
         arch=a.arch,
         patience=a.patience,
+        batch_size=a.batch_size,
+        lr=a.lr,
+        init=a.init,
     )
     print(f"encoder saved in {a.out}  (use: --set world_options.encoder={a.out})")
     return 0
