@@ -739,7 +739,11 @@ def cmd_reproduce(a: argparse.Namespace) -> int:
     from .experiments import run_panels
     from .panels import PANELS, ExperimentError, get_panel, select_conditions
 
-    names = list(PANELS) if a.panel == ["all"] else list(dict.fromkeys(a.panel))
+    names = (
+        [n for n, p in PANELS.items() if p.paper]
+        if a.panel == ["all"]
+        else list(dict.fromkeys(a.panel))
+    )
     panels = select_conditions([get_panel(n) for n in names], a.only, a.skip)
     if not panels:
         raise ExperimentError("--only/--skip left no condition to run")

@@ -47,6 +47,8 @@ class Panel:
     """The figure function that draws it (a key of ``biodream.figures.PLOTS``)."""
     reports: str
     """What the paper reports for this panel."""
+    paper: bool = True
+    """A panel of the paper (``reproduce all`` runs these); False: a study of this project."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Figure options: ``record="last"`` (record the last game), ``ylim``, ``threshold``
     (reward for the interactions-to-threshold statistic), ``n_frames``, ``xi_index``."""
@@ -265,6 +267,7 @@ PANELS: dict[str, Panel] = {
             conditions=_DREAM_VARIANTS,
             games=1000,
             plot="curves",
+            paper=False,
         ),
         _curves(
             "dream-readouts",
@@ -274,6 +277,7 @@ PANELS: dict[str, Panel] = {
             conditions=_READOUTS,
             games=1000,
             plot="curves",
+            paper=False,
         ),
         _curves(
             "dream-critic",
@@ -283,6 +287,7 @@ PANELS: dict[str, Panel] = {
             conditions=_CRITIC_CONDITIONS,
             games=1000,
             plot="curves",
+            paper=False,
         ),
         _inspect(
             "fig4b",
