@@ -190,6 +190,9 @@ def test_ctrl_c_stops_after_the_game_with_a_checkpoint_and_resumes(tmp_path, bas
     assert sum(n for _, n in spans) == GAMES and spans[0][0] == 0
     assert all(a + n == b for (a, n), (b, _) in zip(spans[:-1], spans[1:], strict=True))
     assert all(sec > 0 for *_, sec in timing["blocks"])
+    # which code ran each session: where biodream was imported from, its commit
+    assert [c["from_game"] for c in timing["code"]] == [0, done]
+    assert all(c["package"].endswith("biodream") and "torch" in c for c in timing["code"])
 
 
 # --------------------------------------------------------------------------- checkpoints

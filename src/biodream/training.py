@@ -27,6 +27,7 @@ from safetensors.torch import load_file
 from .config import Config
 from .networks import STATE_TENSORS
 from .phases import GameResult, Streams, System, awake, branch, dream
+from .provenance import provenance
 from .recording import Recorder
 from .runs import (
     RunDir,
@@ -364,13 +365,15 @@ class TrainingClock:
     """``timing.json``: the wall-clock seconds spent training games ``from_game`` to
     ``games`` (the last checkpoint), summed over the sessions of a resumed run, and
     ``blocks``: [first game, games, seconds] of each stretch between two checkpoints, so that
-    a run's time per game can be followed over the run (``biodream bench --trend``).
+    a run's time per game can be followed over the run (``biodream bench --trend``), and
+    ``code``: which code ran each session (:func:`biodream.provenance.provenance`).
     ``from_game`` is 0 unless the run began before this file existed."""
 
     def __init__(self, path: Path, start: int):
         self.path, self.t0 = path, time.perf_counter()
         self.before, self.sessions, self.from_game = 0.0, 1, start
         self.blocks: list[list[float]] = []
+        self.code: list[dict] = []
         self.last_game, self.last_t = start, self.t0
         if start > 0 and path.exists():
             try:
@@ -378,8 +381,10 @@ class TrainingClock:
                 self.before, self.sessions = float(saved["seconds"]), int(saved["sessions"]) + 1
                 self.from_game = int(saved.get("from_game", 0))
                 self.blocks = [b for b in saved.get("blocks", []) if b[0] + b[1] <= start]
+                self.code = list(saved.get("code", []))
             except (ValueError, KeyError, TypeError):
                 pass  # for people only: a damaged file restarts the count from ``start``
+        self.code.append({"from_game": start, **provenance()})
 
     def write(self, games: int) -> None:
         now = time.perf_counter()
@@ -389,7 +394,8 @@ class TrainingClock:
         self.last_game, self.last_t = games, now
         seconds = self.before + now - self.t0
         saved = {"seconds": round(seconds, 1), "games": games, "from_game": self.from_game}
-        text = json.dumps({**saved, "sessions": self.sessions, "blocks": self.blocks})
+        more = {"sessions": self.sessions, "blocks": self.blocks, "code": self.code}
+        text = json.dumps({**saved, **more})
         atomic_write_text(self.path, text + "\n")
 
 

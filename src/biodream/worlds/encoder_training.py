@@ -37,11 +37,8 @@ import argparse
 import copy
 import json
 import math
-import platform
-import subprocess
 import sys
 import time
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +46,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from biodream.provenance import provenance
 from biodream.worlds.atari import FRAMESKIP, STICKY, act_frames, game_of, make_ale
 from biodream.worlds.base import World, WorldError
 from biodream.worlds.encoders import (
@@ -357,39 +355,6 @@ def save_strip(path: Path, model: AnyAutoencoder, frames: np.ndarray) -> Path:
 
 
 # --------------------------------------------------------------------------- provenance
-
-
-def provenance() -> dict[str, Any]:
-    """biodream version and git commit (``-dirty`` when the tree has changes), libraries."""
-    try:
-        ver = version("biodream")
-    except PackageNotFoundError:
-        ver = None
-    here = Path(__file__).resolve().parent
-    commit = None
-    try:
-        git = ["git", "-C", str(here)]
-        commit = subprocess.run(
-            [*git, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, check=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            [*git, "status", "--porcelain", "--", "."], capture_output=True, text=True, timeout=10
-        ).stdout.strip()
-        commit += "-dirty" if dirty else ""
-    except (OSError, subprocess.SubprocessError):
-        pass
-    try:
-        ale = version("ale-py")
-    except PackageNotFoundError:
-        ale = None
-    return {
-        "biodream": ver,
-        "commit": commit,
-        "torch": torch.__version__,
-        "ale_py": ale,
-        "python": platform.python_version(),
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    }
 
 
 # --------------------------------------------------------------------------- main
