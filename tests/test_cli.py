@@ -366,3 +366,23 @@ def test_encoder_train_refuses_bad_training_options():
     assert "must be >= 1" in one_line_error(run("encoder", "train", "--batch-size", "0"))
     p = run("encoder", "train", "--help")
     assert "conv (default)" in " ".join(p.stdout.split()) and "--init" in p.stdout
+
+
+def test_speed_benchmarks_smoke(tmp_path):
+    """The benchmark scripts behind docs/performance.md, at tiny budgets."""
+    bench = Path(__file__).resolve().parents[1] / "benchmarks"
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+
+    def script(name, *args):
+        p = subprocess.run([sys.executable, str(bench / name), *args], capture_output=True,
+                           text=True, env=env, timeout=300)  # fmt: skip
+        assert p.returncode == 0, p.stderr
+        return p.stdout
+
+    out = script("over_a_run.py", "--games", "25", "--B", "1", "model.N=30", "agent.N=30")
+    assert "games    0-  24:" in out and "s/game" in out
+    assert "B =   1:" in script("batch_sizes.py", "--batches", "1", "--games", "1")
+    assert "pong-pixels:" in script("world_step.py", "--steps", "5")
+    d = tmp_path / "run"
+    assert run("train", *TINY, "--games", "2", "--out", str(d)).returncode == 0
+    assert "columns with m = v = 0" in script("dormant_adam.py", str(d))

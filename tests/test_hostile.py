@@ -8,6 +8,7 @@ Everything runs the ``biodream`` console script as a user does (a subprocess), o
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import pickle
@@ -251,6 +252,24 @@ def test_edited_config_json_is_refused(unfinished, key, value):
     line = one_line(biodream("train", "--resume", unfinished, "--no-progress"))
     assert "config.json" in line
     assert files(unfinished) == before
+
+
+def test_a_run_made_before_an_option_existed_still_resumes(unfinished):
+    """A version that did not know the options added since (here: the `inputs` section and
+    the critic's agent.* fields) wrote a config.json without them and signed its checkpoint
+    with that file's hash; this version fills in their defaults and must still resume it."""
+    path = unfinished / "config.json"
+    cfg = json.loads(path.read_text())
+    del cfg["inputs"]
+    for k in ("critic", "lr_V", "lam_V"):
+        del cfg["agent"][k]
+    path.write_text(json.dumps(cfg, indent=2, sort_keys=True) + "\n")
+    old = {k: v for k, v in cfg.items() if k not in ("device", "checkpoint_every")}
+    digest = hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
+    rewrite_checkpoint(unfinished, edit_meta=lambda m: m.update(config_sha256=digest))
+    p = biodream("train", "--resume", unfinished, "--no-progress")
+    assert p.returncode == 0, p.stderr
+    assert (unfinished / "DONE").exists() and rows(unfinished) == 12 * B
 
 
 @pytest.mark.parametrize(

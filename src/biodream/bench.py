@@ -320,9 +320,3 @@ def format_trend(run_dir: Path, games: int = 6) -> str:
         f"(ratio {ratio:.2f})"
     )
     return "\n".join(lines)
-
-
-def estimate(B: int = 15, games: int = 3, n_dreams: int = 1, jobs: int = 2) -> float:
-    """Seconds per realization-game at batch B (one process, one thread), to estimate a
-    condition of R realizations x G games on ``jobs`` cores as R * G * t / jobs."""
-    return time_per_game("pong-ram", B, [f"phases.n_dreams={n_dreams}"], games, "cpu", "float32")

@@ -71,6 +71,15 @@ def _curves(name: str, title: str, world: str, reports: str, **fields: Any) -> P
     return Panel(name=name, title=title, world=world, reports=reports, extra=extra, **fields)
 
 
+def _study(name: str, title: str, reports: str, conditions: dict[str, list[str]]) -> Panel:
+    """A screening study of this project (issue 15): Pong from RAM, 10 x 1000 games, curves,
+    not a panel of the paper (``reproduce all`` leaves it out)."""
+    return _curves(
+        name, title, "pong-ram", reports, conditions=conditions, games=1000, plot="curves",
+        paper=False,
+    )  # fmt: skip
+
+
 def _inspect(name: str, title: str, world: str, plot: str, reports: str, **extra: Any) -> Panel:
     conditions = {
         "planning": {"planning": [_NO_DREAM, "phases.n_fut=4"]},
@@ -258,36 +267,24 @@ PANELS: dict[str, Panel] = {
             # the caption: "as a function of number of planning steps": the two ends of Fig
             # 3D's n_fut = 1, 2, 4, 8
         ),
-        _curves(
+        _study(
             "dream-variants",
             "Issue 15 screening: variants of dreaming vs no dreaming (Pong RAM, 1000 games)",
-            "pong-ram",
             "- (pre-registered: a variant is selected when its mean AUC shift over "
             "no dreaming is > 0.1)",
-            conditions=_DREAM_VARIANTS,
-            games=1000,
-            plot="curves",
-            paper=False,
+            _DREAM_VARIANTS,
         ),
-        _curves(
+        _study(
             "dream-readouts",
             "Issue 15 variant 6: population code and fixed W, with and without dreaming",
-            "pong-ram",
             "- (follow-up on DYNAP-SE: dreaming ahead with fixed W and population inputs)",
-            conditions=_READOUTS,
-            games=1000,
-            plot="curves",
-            paper=False,
+            _READOUTS,
         ),
-        _curves(
+        _study(
             "dream-critic",
             "Issue 15 variant 4: actor-critic with imagined advantages vs no model use",
-            "pong-ram",
             "- (pre-registered: docs/dreams-that-pay.md)",
-            conditions=_CRITIC_CONDITIONS,
-            games=1000,
-            plot="curves",
-            paper=False,
+            _CRITIC_CONDITIONS,
         ),
         _inspect(
             "fig4b",

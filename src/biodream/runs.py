@@ -59,9 +59,16 @@ SESSION_KEYS = ("device", "checkpoint_every")
 """Config fields ``--resume`` may change for its session (config.json keeps the saved ones)."""
 
 
-def config_hash(cfg: Config) -> str:
-    """SHA-256 of the canonical config JSON (sorted keys; without :data:`SESSION_KEYS`)."""
-    data = {k: v for k, v in cfg.model_dump(mode="json").items() if k not in SESSION_KEYS}
+def config_hash(run_dir: Path) -> str:
+    """SHA-256 of the run's ``config.json`` as saved (parsed, sorted keys, without
+    :data:`SESSION_KEYS`). Taken from the file, not from the :class:`Config` this version
+    reads from it, so a later version that adds options (with defaults) still resumes the
+    run, while an edited config.json is still refused."""
+    try:
+        saved = json.loads((Path(run_dir) / "config.json").read_text())
+    except (OSError, ValueError) as err:
+        raise RunError(f"{run_dir}/config.json: cannot read it ({err})") from None
+    data = {k: v for k, v in saved.items() if k not in SESSION_KEYS}
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 

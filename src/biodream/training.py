@@ -128,7 +128,7 @@ def save_checkpoint(run: RunDir, system: System, games_done: int) -> None:
     meta = {
         "games_done": str(games_done),
         "exact_world": str(exact),
-        "config_sha256": config_hash(run.cfg),
+        "config_sha256": config_hash(run.path),
     }
     meta["sha256"] = _digest(t, meta)
     atomic_save_tensors(run.checkpoint / "state.safetensors", t, meta)
@@ -162,7 +162,7 @@ def load_checkpoint(run: RunDir, system: System, trust_pickle: bool = False) -> 
         raise RunError(f"{path}: checkpoint without a checksum; delete it to start over")
     if meta["sha256"] != _digest(t, meta):
         raise RunError(f"{path}: damaged checkpoint (checksum mismatch); delete it to start over")
-    if meta.get("config_sha256") != config_hash(run.cfg):
+    if meta.get("config_sha256") != config_hash(run.path):
         raise RunError(
             f"{path}: config.json differs from the config this checkpoint was made with "
             "(edited?); put it back or delete checkpoint/ to start over"
