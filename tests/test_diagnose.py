@@ -130,7 +130,20 @@ def test_compare_command(run_dir: Path, tmp_path: Path) -> None:
     st = rows(tmp_path / "c" / "stats.csv")
     assert [r["condition"] for r in st] == ["one", "again"]
     assert st[0]["auc_mean"] == st[1]["auc_mean"] and st[0]["realizations"] == "2"
-    for bad in (["x"], [f"a={tmp_path}/none"], [f"a={run_dir}", f"a={run_dir}"]):
+    p = biodream(
+        "compare", f"one={run_dir}", f"again={run_dir}", "--against", "one", "--from-game", "0",
+        "--out", str(tmp_path / "c"),
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    text = (tmp_path / "c" / "contrasts.txt").read_text()
+    assert "again" in text and "+0.000 [" in text and "Holm over 1 contrasts" in text
+    for bad in (
+        ["x"],
+        [f"a={tmp_path}/none"],
+        [f"a={run_dir}", f"a={run_dir}"],
+        [f"a={run_dir}", "--against", "b"],
+        [f"a={run_dir}", f"b={run_dir}", "--against", "a"],  # 3 games: no block from game 50
+    ):
         q = biodream("compare", *bad)
         assert q.returncode == 2 and "Traceback" not in q.stderr, q.stderr
         assert q.stderr.strip().count("\n") == 0

@@ -78,6 +78,7 @@ def test_every_variant_is_off_by_default():
     ph = cfg.phases
     assert ph.dream_baseline is None and not ph.dream_baseline_scale
     assert not ph.dream_stop_out_of_play and not ph.dream_gate and ph.dream_branch == 0
+    assert ph.replay_updates == 0
     assert not cfg.agent.dream_adam
 
 
@@ -336,3 +337,52 @@ def test_resume_is_exact_with_the_variants_on(tmp_path, monkeypatch):
     # the state went through the checkpoint (train refuses a checkpoint that lacks it)
     t = load_file(str(resumed / "checkpoint" / "state.safetensors"))
     assert {"dream.baseline", "dream.baseline_var", "dream.gate_errors"} <= set(t)
+
+
+# --------------------------------------------------------------------------- control (b)
+
+
+def test_replay_updates_apply_the_games_own_evidence_again(tmp_path):
+    """The equal-update control: after the game's update, n more updates with the same
+    (G_rec, G_out); the game itself is untouched and nothing is dreamed."""
+    sets = ["phases.n_dreams=0"]
+
+    def system(extra):
+        cfg = resolve(
+            "authors", BASE + sets + extra, world="pong-ram", realizations=2, games=1,
+            dtype="float64",
+        )  # fmt: skip
+        return build_system(cfg)
+
+    plain, replayed = system([]), system(["phases.replay_updates=2"])
+    seen = []
+    real_update = plain.agent.update
+
+    def keep(G_rec, G_out, mask=None, dream=False):
+        seen.append((G_rec.clone(), G_out.clone()))
+        real_update(G_rec, G_out, mask=mask, dream=dream)
+
+    plain.agent.update = keep
+    res_p, ret_p = training.play_game(plain, 0)
+    res_r, ret_r = training.play_game(replayed, 0)
+    assert ret_p is None and ret_r is None  # no dream either way
+    np.testing.assert_array_equal(res_p.reward, res_r.reward)
+    assert len(seen) == 1
+    plain.agent.update = real_update
+    for _ in range(2):
+        plain.agent.update(*seen[0], dream=True)
+    for k in ("W", "R_pi"):
+        a, b = getattr(plain.agent, k), getattr(replayed.agent, k)
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    once = system([])
+    training.play_game(once, 0)
+    assert not torch.equal(once.agent.W, replayed.agent.W)  # the replays moved W
+
+
+def test_replay_updates_wait_for_start_learn(tmp_path):
+    a, _ = run(tmp_path, "a", ["phases.n_dreams=0", "agent.start_learn=5"], record=())
+    b, _ = run(
+        tmp_path, "b", ["phases.n_dreams=0", "agent.start_learn=5", "phases.replay_updates=3"],
+        record=(),
+    )  # fmt: skip
+    assert (a / "metrics.csv").read_bytes() == (b / "metrics.csv").read_bytes()

@@ -278,6 +278,58 @@ def _population(rate: float, R: int = 10, G: int = 500, seed: int = 0) -> stats.
     return _metrics(-1.5 + 2 * (1 - np.exp(-rate * g)) + 0.5 * rng.standard_normal((R, G)))
 
 
+def test_auc_from_a_first_game_drops_the_earlier_blocks():
+    r = np.where(np.arange(300) < 100, -1.0, 0.5)[None, :].repeat(2, axis=0)
+    np.testing.assert_allclose(stats.auc(_metrics(r), first_game=50), [(-1 + 4 * 0.5) / 5] * 2)
+    np.testing.assert_allclose(stats.auc(_metrics(r), first_game=51), [0.5] * 2)  # from 100
+    with pytest.raises(stats.StatsError, match="no 50-game block"):
+        stats.auc(_metrics(r), first_game=300)
+
+
+def test_u_distribution_is_exact():
+    # m = n = 2: U = 0..4 with 1, 1, 2, 1, 1 of the 6 orderings
+    np.testing.assert_allclose(stats.u_distribution(2, 2) * 6, [1, 1, 2, 1, 1])
+    # the tabled two-sided 5 % critical value for 10 vs 10 is U = 23
+    cdf = np.cumsum(stats.u_distribution(10, 10))
+    assert cdf[23] <= 0.025 < cdf[24]
+    # scipy's exact one-sided p at the observed U agrees
+    from scipy.stats import mannwhitneyu
+
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(size=7), rng.normal(size=9) + 0.5
+    u = mannwhitneyu(a, b, method="exact", alternative="less")
+    assert np.cumsum(stats.u_distribution(7, 9))[int(u.statistic)] == pytest.approx(u.pvalue)
+
+
+def test_hodges_lehmann_shift_and_interval():
+    a, b = np.arange(10.0) + 0.5, np.arange(10.0)
+    shift, lo, hi = stats.hodges_lehmann(a, b)
+    # differences 0.5 + (i - j); the interval is D_(24), D_(77) of the 100 sorted ones
+    assert (shift, lo, hi) == (0.5, -2.5, 3.5)
+    shift, lo, hi = stats.hodges_lehmann(a + 100, b)
+    assert lo > 0 and shift == 100.5
+
+
+def test_holm_is_step_down_and_monotone():
+    adj = stats.holm({"a": 0.01, "b": 0.04, "c": 0.03})
+    assert adj == pytest.approx({"a": 0.03, "c": 0.06, "b": 0.06})
+    assert stats.holm({"a": 0.6, "b": 0.7}) == {"a": 1.0, "b": 1.0}
+
+
+def test_contrasts_against_a_control():
+    ctrl, better, same = _population(0.0), _population(0.3, seed=1), _population(0.0, seed=2)
+    rows = stats.contrasts({"control": ctrl, "better": better, "same": same}, "control")
+    by = {r.condition: r for r in rows}
+    assert set(by) == {"better", "same"}
+    assert by["better"].p_holm < 0.05 < by["same"].p_holm
+    assert by["better"].hl_low > 0 and by["better"].shift_mean > 0
+    assert by["better"].p_holm == pytest.approx(2 * by["better"].p_greater)  # the smaller p
+    text = stats.format_contrasts(rows)
+    assert "better" in text and "Holm over 2 contrasts" in text
+    with pytest.raises(stats.StatsError, match="control 'nope'"):
+        stats.contrasts({"control": ctrl}, "nope")
+
+
 def test_mann_whitney_separates_clearly_different_conditions():
     table = stats.summarize({"slow": _population(0.002, seed=1), "fast": _population(0.02, seed=2)})
     assert table.p_auc[("slow", "fast")] < 0.01
@@ -462,3 +514,19 @@ def test_dream_variants_panel_runs(tmp_path):
         assert np.isfinite(m.columns["dream_return"][:, 1:]).all() == has_dreams, label
     with open(tmp_path / "stats.csv", newline="") as f:
         assert [r["condition"] for r in csv.DictReader(f)] == list(p.conditions)
+
+
+def test_a_study_panel_writes_its_contrasts(tmp_path):
+    """Issue 15's studies test every condition against their first (the control), on the AUC
+    from game 50: contrasts.txt beside stats.txt."""
+    p = panels.get_panel("dream-critic")
+    assert p.extra["control"] == next(iter(p.conditions)) and p.extra["first_game"] == 50
+    rng = np.random.default_rng(0)
+    for i, (label, d) in enumerate(condition_dirs(p, tmp_path).items()):
+        rewards = -1.0 + 0.3 * i + 0.1 * rng.standard_normal((10, 200))
+        write_done(d, condition_config(p, label, realizations=10, games=200), rewards)
+    experiments.redraw("dream-critic", tmp_path, quiet=True)
+    text = (tmp_path / "contrasts.txt").read_text()
+    others = list(p.conditions)[1:]
+    assert all(label in text for label in others) and "Holm over 2 contrasts" in text
+    assert "from game 50" in text

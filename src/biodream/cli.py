@@ -474,6 +474,16 @@ def _compare_parser(sub) -> None:
     )
     cp.add_argument("runs", nargs="+", metavar="LABEL=RUN_DIR", help="conditions to compare")
     cp.add_argument("--out", default=None, help="also write stats.csv and stats.txt here")
+    cp.add_argument(
+        "--against",
+        default=None,
+        metavar="LABEL",
+        help="also test every other condition against this one: AUC from --from-game, mean "
+        "and Hodges-Lehmann shifts (95%% CI), one-sided Mann-Whitney, Holm (contrasts.txt)",
+    )
+    cp.add_argument(
+        "--from-game", type=_nonneg, default=50, help="first game of the contrasts' AUC"
+    )
 
 
 def _encoder_parser(sub) -> None:
@@ -930,14 +940,23 @@ def cmd_compare(a: argparse.Namespace) -> int:
         if not Path(path).is_dir():
             raise UserError(f"{path}: no such run directory")
         runs[label] = Path(path)
+    if a.against is not None and a.against not in runs:
+        raise UserError(f"--against {a.against!r}: not one of the labels {sorted(runs)}")
     table = stats.summarize(runs)
     text = stats.format_table(table)
     print(text)
+    contrast = ""
+    if a.against is not None:
+        rows = stats.contrasts(runs, a.against, a.from_game)
+        contrast = stats.format_contrasts(rows, a.from_game)
+        print("\n" + contrast)
     if a.out:
         out = Path(a.out)
         out.mkdir(parents=True, exist_ok=True)
         stats.write_stats(table, out / "stats.csv")
         (out / "stats.txt").write_text(text + "\n")
+        if contrast:
+            (out / "contrasts.txt").write_text(contrast + "\n")
     return 0
 
 

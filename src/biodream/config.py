@@ -225,6 +225,14 @@ class PhaseConfig(_Strict):
         "update (F starts at 0); 0: none",
     )
     T_branch: int = Field(15, ge=1, description="imagined agent steps of a branched dream")
+    replay_updates: int = Field(
+        0,
+        ge=0,
+        description="the equal-update control of issue 15 (b): after each game's update (from "
+        "start_learn on), this many extra agent updates, each from the game's own awake "
+        "evidence G again (as a dream's update: on the dream Adam state with agent.dream_adam); "
+        "no model use; 0: none",
+    )
 
 
 class Config(_Strict):

@@ -128,6 +128,13 @@ def redraw(name: str, out: Path, quiet: bool = False) -> list[Path]:
         text = stats.format_table(table)
         (out / "stats.txt").write_text(text + "\n")
         paths.append(out / "stats.txt")
+        control = panel.extra.get("control")
+        first = panel.extra.get("first_game", stats.BLOCK)
+        if control in dirs and min(r.games for r in table.rows) > first:  # a block from there
+            contrast = stats.format_contrasts(stats.contrasts(dirs, control, first), first)
+            (out / "contrasts.txt").write_text(contrast + "\n")
+            paths.append(out / "contrasts.txt")
+            text += "\n\n" + contrast
         if not quiet:
             print(text)
     return paths

@@ -51,7 +51,9 @@ class Panel:
     """A panel of the paper (``reproduce all`` runs these); False: a study of this project."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Figure options: ``record="last"`` (record the last game), ``ylim``, ``threshold``
-    (reward for the interactions-to-threshold statistic), ``n_frames``, ``xi_index``."""
+    (reward for the interactions-to-threshold statistic), ``n_frames``, ``xi_index``;
+    ``control`` and ``first_game``: also write ``contrasts.txt`` (every condition against
+    the control, AUC from that game: :func:`biodream.stats.contrasts`)."""
 
     @property
     def inspection(self) -> bool:
@@ -76,7 +78,7 @@ def _study(name: str, title: str, reports: str, conditions: dict[str, list[str]]
     not a panel of the paper (``reproduce all`` leaves it out)."""
     return _curves(
         name, title, "pong-ram", reports, conditions=conditions, games=1000, plot="curves",
-        paper=False,
+        paper=False, extra={"control": next(iter(conditions)), "first_game": 50},
     )  # fmt: skip
 
 

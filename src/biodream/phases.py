@@ -313,7 +313,8 @@ def awake(system: System, game: int, rec: NullRecorder | None = None) -> GameRes
     every = 2 * n_fut
     n_plans = (ph.T - 1) // every if n_fut else 0
     critic = cfg.agent.critic  # V learns from every real game, from game 0
-    ev = system.evidence(ph.T) if learn_awake or carry or critic else None
+    replay = ph.replay_updates if agent_on else 0  # the equal-update control (issue 15 b)
+    ev = system.evidence(ph.T) if learn_awake or carry or critic or replay else None
     plan_ev = system.evidence(n_plans * n_fut) if n_plans and cfg.agent.learn_dream else None
     planning = n_plans and (plan_ev is not None or rec.active)
     u_act = system.tensor(system.streams.uniform((ph.T,), game, AWAKE, ACTION)).T.contiguous()
@@ -360,6 +361,10 @@ def awake(system: System, game: int, rec: NullRecorder | None = None) -> GameRes
     sources = [e for e in (ev if learn_awake else None, plan_ev) if e is not None]
     if sources:
         agent.update(*_sum_evidence(sources))
+    if replay and ev is not None:
+        G = ev.total()
+        for _ in range(replay):  # the real game's evidence again, as a dream's update would be
+            agent.update(*G, dream=True)
     if critic and ev is not None:
         agent.learn_value(ev)
     rec.frame(system.worlds[0])

@@ -176,9 +176,14 @@ def final_reward(m: RunMetrics, last: int = FINAL_GAMES) -> np.ndarray:
     return m.reward[:, -last:].mean(axis=1)
 
 
-def auc(m: RunMetrics, block: int = BLOCK) -> np.ndarray:
-    """(R,) area under each realization's learning curve: the mean of its block rewards."""
-    return block_curve(m, block)[1].mean(axis=1)
+def auc(m: RunMetrics, block: int = BLOCK, first_game: int = 0) -> np.ndarray:
+    """(R,) area under each realization's learning curve: the mean of its block rewards,
+    over the blocks that start at game ``first_game`` or later (issue 15: 50)."""
+    y = block_curve(m, block)[1]
+    first = -(-first_game // block)  # the first block starting at or after first_game
+    if first >= y.shape[1]:
+        raise StatsError(f"no {block}-game block starts at game {first_game} or later")
+    return y[:, first:].mean(axis=1)
 
 
 def first_crossing(x: np.ndarray, y: np.ndarray, threshold: float) -> float:
@@ -368,4 +373,127 @@ def format_table(table: StatsTable) -> str:
         )
     for (a, b), p in table.p_auc.items():
         lines.append(f"Mann-Whitney U on AUC, {a} vs {b}: p = {_fmt(p, '.3g')}")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- contrasts
+
+
+def hodges_lehmann(a: np.ndarray, b: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
+    """The Hodges-Lehmann shift of a over b, median_{i,j}(a_i - b_j), and its ``level``
+    confidence interval [D_(k), D_(mn+1-k)] from the exact null distribution of the
+    Mann-Whitney U (k - 1 = the largest u with P(U <= u) <= (1 - level) / 2; no ties)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    d = np.sort(np.subtract.outer(a, b).ravel())
+    if d.size == 0:
+        return math.nan, math.nan, math.nan
+    cdf = np.cumsum(u_distribution(a.size, b.size))
+    k = int(np.searchsorted(cdf, (1 - level) / 2, side="right"))  # P(U <= k - 1) <= alpha/2
+    if k == 0:  # samples too small for this level
+        return float(np.median(d)), -math.inf, math.inf
+    return float(np.median(d)), float(d[k - 1]), float(d[d.size - k])
+
+
+def u_distribution(m: int, n: int) -> np.ndarray:
+    """P(U = u), u = 0..mn, of the Mann-Whitney U of samples of m and n under H0 (no ties):
+    the coefficients of the Gaussian binomial [m+n choose m]_q, counted by recursion."""
+    # f[j][u]: ways for (i, j) samples; f_i,j(u) = f_{i-1,j}(u - j) + f_{i,j-1}(u)
+    f = [np.ones(1)] * (n + 1)
+    for i in range(1, m + 1):
+        g = [np.ones(1)]
+        for j in range(1, n + 1):
+            c = np.zeros(i * j + 1)
+            up = f[j]  # (i - 1, j): shifted by j
+            c[j : j + up.size] += up
+            c[: g[j - 1].size] += g[j - 1]
+            g.append(c)
+        f = g
+    return f[n] / f[n].sum()
+
+
+def holm(p: Mapping[str, float]) -> dict[str, float]:
+    """Holm-Bonferroni adjusted p-values (step-down, monotone, capped at 1)."""
+    order = sorted(p, key=lambda k: p[k])
+    out, running = {}, 0.0
+    for i, k in enumerate(order):
+        running = max(running, min(1.0, (len(order) - i) * p[k]))
+        out[k] = running
+    return out
+
+
+@dataclass(frozen=True)
+class Contrast:
+    """A condition against a control on the per-realization AUC from ``first_game``."""
+
+    condition: str
+    control: str
+    auc_mean: float
+    auc_sem: float
+    shift_mean: float
+    """Difference of the mean AUCs (condition - control)."""
+    hl_shift: float
+    hl_low: float
+    hl_high: float
+    p_greater: float
+    """One-sided Mann-Whitney U p-value, H1: condition > control."""
+    p_holm: float
+    """``p_greater`` Holm-adjusted over every contrast of the table."""
+
+
+def contrasts(
+    runs: Mapping[str, Path | RunMetrics],
+    control: str,
+    first_game: int = BLOCK,
+    block: int = BLOCK,
+    level: float = 0.95,
+) -> list[Contrast]:
+    """Every condition of ``runs`` against ``control``: AUC over blocks from ``first_game``,
+    mean shift, Hodges-Lehmann shift with its ``level`` interval, one-sided Mann-Whitney
+    (condition > control) and Holm's correction over the contrasts (issue 15's protocol)."""
+    if control not in runs:
+        raise StatsError(f"control {control!r} is not one of {sorted(runs)}")
+    a = {
+        k: auc(v if isinstance(v, RunMetrics) else load_metrics(v), block, first_game)
+        for k, v in runs.items()
+    }
+    ref = a[control]
+    others = [k for k in runs if k != control]
+    p = {k: float(mannwhitneyu(a[k], ref, alternative="greater").pvalue) for k in others}
+    adj = holm(p)
+    rows = []
+    for k in others:
+        hl = hodges_lehmann(a[k], ref, level)
+        mean, sem = mean_sem(a[k])
+        shift = mean - mean_sem(ref)[0]
+        rows.append(Contrast(k, control, mean, sem, shift, *hl, p[k], adj[k]))
+    return rows
+
+
+def format_contrasts(rows: list[Contrast], first_game: int = BLOCK, level: float = 0.95) -> str:
+    """An aligned text table of :func:`contrasts`."""
+    if not rows:
+        return ""
+    head = ["condition", "AUC", "shift (means)", f"HL shift [{level:.0%} CI]", "p (>)", "p Holm"]
+    body = [
+        [
+            r.condition,
+            f"{_fmt(r.auc_mean)} ± {_fmt(r.auc_sem)}",
+            f"{r.shift_mean:+.3f}",
+            f"{r.hl_shift:+.3f} [{r.hl_low:+.3f}, {r.hl_high:+.3f}]",
+            _fmt(r.p_greater, ".3g"),
+            _fmt(r.p_holm, ".3g"),
+        ]
+        for r in rows
+    ]
+    widths = [max(len(row[i]) for row in [head, *body]) for i in range(len(head))]
+    lines = [
+        "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip()
+        for row in [head, *body]
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    lines.append(
+        f"(against {rows[0].control!r}: AUC = mean of the {BLOCK}-game blocks from game "
+        f"{first_game}; one-sided Mann-Whitney U, condition > control; Holm over "
+        f"{len(rows)} contrasts; HL: Hodges-Lehmann shift, exact interval)"
+    )
     return "\n".join(lines)
