@@ -530,3 +530,17 @@ def test_a_study_panel_writes_its_contrasts(tmp_path):
     others = list(p.conditions)[1:]
     assert all(label in text for label in others) and "Holm over 2 contrasts" in text
     assert "from game 50" in text
+
+
+def test_the_confirmation_panel_is_the_pre_registered_protocol():
+    p = panels.confirmation(
+        "reward baseline", ["phases.n_dreams=1", "phases.dream_baseline=0.99"], 1
+    )
+    assert p.realizations == 30 and p.games == 2000 and not p.paper
+    cfgs = {label: condition_config(p, label) for label in p.conditions}
+    assert all(c.realization_offset == 100 for c in cfgs.values())  # never screened (0-9)
+    variant, a, b = cfgs.values()
+    assert variant.phases.dream_baseline == 0.99 and variant.phases.n_dreams == 1
+    assert a.phases.n_dreams == 0 and a.phases.n_fut == 0 and a.phases.replay_updates == 0
+    assert b.phases.n_dreams == 0 and b.phases.replay_updates == 1
+    assert p.extra["control"] == list(p.conditions)[1:] and p.extra["threshold"] == -0.5

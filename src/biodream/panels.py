@@ -152,6 +152,38 @@ _CRITIC_CONDITIONS = {
 actor-critic with no model use."""
 _DREAM_ONLY_PG = ["agent.learn_awake=false", _DREAM]
 
+CONFIRM_OFFSET = 100
+"""The first realization of the confirmation: 100-129 were never used in screening (0-9)."""
+
+
+def confirmation(
+    variant: str, sets: list[str], updates: int, control: Sequence[str] = (_NO_DREAM,)
+) -> Panel:
+    """The pre-registered confirmation of one screened variant (docs/dreams-that-pay.md):
+    realizations 100-129 x 2000 games of the variant against (a) the same learner without
+    dreaming or planning (``control``) and (b) the equal-update control, ``control`` plus
+    ``updates`` extra agent updates per game from the real game's evidence
+    (``phases.replay_updates``); contrasts on the AUC from game 50, one-sided, Holm."""
+    offset = f"realization_offset={CONFIRM_OFFSET}"
+    a, b = "(a) no model use", f"(b) {updates} equal update{'s' if updates > 1 else ''}"
+    return _curves(
+        "dream-confirm",
+        f"Issue 15 confirmation: {variant} vs no model use and equal updates "
+        "(Pong RAM, realizations 100-129, 2000 games)",
+        "pong-ram",
+        "- (pre-registered: pays when the AUC shift >= 0.2, Holm p < 0.05 against (a) and (b))",
+        conditions={
+            variant: [*sets, offset],
+            a: [*control, offset],
+            b: [*control, f"phases.replay_updates={updates}", offset],
+        },
+        realizations=30,
+        plot="curves",
+        paper=False,
+        extra={"control": [a, b], "first_game": 50, "threshold": -0.5},
+    )
+
+
 PANELS: dict[str, Panel] = {
     p.name: p
     for p in [

@@ -20,7 +20,7 @@ from __future__ import annotations
 import csv
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -442,30 +442,34 @@ class Contrast:
 
 def contrasts(
     runs: Mapping[str, Path | RunMetrics],
-    control: str,
+    control: str | Sequence[str],
     first_game: int = BLOCK,
     block: int = BLOCK,
     level: float = 0.95,
 ) -> list[Contrast]:
-    """Every condition of ``runs`` against ``control``: AUC over blocks from ``first_game``,
-    mean shift, Hodges-Lehmann shift with its ``level`` interval, one-sided Mann-Whitney
-    (condition > control) and Holm's correction over the contrasts (issue 15's protocol)."""
-    if control not in runs:
-        raise StatsError(f"control {control!r} is not one of {sorted(runs)}")
+    """Every other condition of ``runs`` against each control: AUC over blocks from
+    ``first_game``, mean shift, Hodges-Lehmann shift with its ``level`` interval, one-sided
+    Mann-Whitney (condition > control) and Holm's correction over all (condition, control)
+    pairs (issue 15's protocol)."""
+    controls = [control] if isinstance(control, str) else list(control)
+    for c in controls:
+        if c not in runs:
+            raise StatsError(f"control {c!r} is not one of {sorted(runs)}")
     a = {
         k: auc(v if isinstance(v, RunMetrics) else load_metrics(v), block, first_game)
         for k, v in runs.items()
     }
-    ref = a[control]
-    others = [k for k in runs if k != control]
-    p = {k: float(mannwhitneyu(a[k], ref, alternative="greater").pvalue) for k in others}
+    pairs = [(k, c) for c in controls for k in runs if k not in controls]
+    p = {
+        f"{k}\0{c}": float(mannwhitneyu(a[k], a[c], alternative="greater").pvalue) for k, c in pairs
+    }
     adj = holm(p)
     rows = []
-    for k in others:
-        hl = hodges_lehmann(a[k], ref, level)
+    for k, c in pairs:
+        hl = hodges_lehmann(a[k], a[c], level)
         mean, sem = mean_sem(a[k])
-        shift = mean - mean_sem(ref)[0]
-        rows.append(Contrast(k, control, mean, sem, shift, *hl, p[k], adj[k]))
+        shift = mean - mean_sem(a[c])[0]
+        rows.append(Contrast(k, c, mean, sem, shift, *hl, p[f"{k}\0{c}"], adj[f"{k}\0{c}"]))
     return rows
 
 
@@ -473,10 +477,19 @@ def format_contrasts(rows: list[Contrast], first_game: int = BLOCK, level: float
     """An aligned text table of :func:`contrasts`."""
     if not rows:
         return ""
-    head = ["condition", "AUC", "shift (means)", f"HL shift [{level:.0%} CI]", "p (>)", "p Holm"]
+    head = [
+        "condition",
+        "control",
+        "AUC",
+        "shift (means)",
+        f"HL shift [{level:.0%} CI]",
+        "p (>)",
+        "p Holm",
+    ]
     body = [
         [
             r.condition,
+            r.control,
             f"{_fmt(r.auc_mean)} ± {_fmt(r.auc_sem)}",
             f"{r.shift_mean:+.3f}",
             f"{r.hl_shift:+.3f} [{r.hl_low:+.3f}, {r.hl_high:+.3f}]",
@@ -492,8 +505,8 @@ def format_contrasts(rows: list[Contrast], first_game: int = BLOCK, level: float
     ]
     lines.insert(1, "  ".join("-" * w for w in widths))
     lines.append(
-        f"(against {rows[0].control!r}: AUC = mean of the {BLOCK}-game blocks from game "
-        f"{first_game}; one-sided Mann-Whitney U, condition > control; Holm over "
-        f"{len(rows)} contrasts; HL: Hodges-Lehmann shift, exact interval)"
+        f"(AUC = mean of the {BLOCK}-game blocks from game {first_game}; one-sided "
+        f"Mann-Whitney U, condition > control; Holm over {len(rows)} contrasts; HL: "
+        "Hodges-Lehmann shift of the AUC, exact interval)"
     )
     return "\n".join(lines)
