@@ -487,6 +487,12 @@ def test_dream_on_weights_missing_a_tensor(tmp_path, unfinished):
 # --------------------------------------------------------------------------- reproduce
 
 
+def _descendants_below(pid: int) -> set[int]:
+    """Descendants of ``pid``'s children (not the children themselves)."""
+    kids = {int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()}
+    return set().union(*(_descendants(k) for k in kids)) if kids else set()
+
+
 def _descendants(pid: int) -> set[int]:
     parent = {}
     for stat in Path("/proc").glob("[0-9]*/stat"):
@@ -560,6 +566,29 @@ def test_reproduce_sigterm_stops_workers_after_their_game(tmp_path):
         time.sleep(0.1)
     assert not _alive(workers)
     for d in _training(out):  # each stopped after its game, with a checkpoint
+        assert games_done(d) >= 1 and rows(d) == games_done(d)
+        assert not (d / "DONE").exists()
+
+
+def test_reproduce_stops_when_its_workers_are_stopped_from_outside(tmp_path):
+    """A SIGTERM sent to the workers only (a scheduler, `kill`): each ends after its game with
+    a checkpoint, and the parent says interrupted (exit 130), draws nothing, marks nothing."""
+    out = tmp_path / "fig2c"
+    p = _reproduce(out)
+    wait_for(p, lambda: all(rows(d) >= 2 for d in _training(out)))
+    helpers = _descendants(p.pid) - _descendants_below(p.pid)
+    workers = _descendants(p.pid) - helpers  # the forkserver's children: the trainings
+    assert len(workers) >= 2
+    for pid in workers:
+        try:
+            os.kill(pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    assert not (out / "stats.txt").exists()
+    for d in _training(out):
         assert games_done(d) >= 1 and rows(d) == games_done(d)
         assert not (d / "DONE").exists()
 

@@ -208,11 +208,13 @@ def _run_local(tasks: list[Task], jobs: int, progress: bool, logs: list) -> None
             for (cfg, d), log in zip(tasks, logs, strict=True)
         }
         remaining = set(futures)
+        interrupted = False  # a worker stopped by a signal of its own (a scheduler, kill)
         while remaining:
             done, remaining = wait(remaining, return_when=FIRST_EXCEPTION)
             for f in done:
                 err = None if f.cancelled() else f.exception()
                 if stop or isinstance(err, KeyboardInterrupt):
+                    interrupted = interrupted or isinstance(err, KeyboardInterrupt)
                     for g in remaining:
                         g.cancel()
                     continue
@@ -222,7 +224,7 @@ def _run_local(tasks: list[Task], jobs: int, progress: bool, logs: list) -> None
                     raise TaskError(f"training {futures[f]} failed: {_one_line(err)}") from err
                 if progress:
                     print(f"done: {futures[f]}", flush=True)
-        if stop:
+        if stop or interrupted:  # not done: no figure from unfinished runs
             raise KeyboardInterrupt
     finally:
         pool.shutdown(wait=len(stop) < 2, cancel_futures=True)
