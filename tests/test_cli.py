@@ -266,6 +266,7 @@ def test_reproduce_list_and_figure(tmp_path):
     assert (out / "fig2c.png").exists()
     assert "fig2c" in run("list").stdout
     assert "fig9z" in one_line_error(run("reproduce", "fig9z", "--out", str(out)))
+    assert "--order" in one_line_error(run("reproduce", "fig2c", "--order", "fast"))
 
 
 def test_help_shows_defaults_once_and_a_zero_default():
@@ -282,7 +283,10 @@ def test_reproduce_several_panels_shares_their_conditions(tmp_path):
     assert (tmp_path / "fig2c" / "fig2c.png").exists()
     assert (tmp_path / "fig3c" / "fig3c.png").exists()
     assert (tmp_path / "fig3c" / "no-planning" / "REUSED").exists()
-    p = run("reproduce", "fig3d", *tiny, "--out", str(tmp_path / "d"), "--only", "planning-n-fut-2")
+    p = run(
+        "reproduce", "fig3d", *tiny, "--out", str(tmp_path / "d"), "--only", "planning-n-fut-2",
+        "--order", "listed",
+    )  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert sorted(x.name for x in (tmp_path / "d").iterdir() if x.is_dir()) == ["planning-n-fut-2"]
     assert "no condition 'x'" in one_line_error(run("reproduce", "fig3d", "--skip", "x"))

@@ -458,6 +458,20 @@ def test_conditions_two_panels_share_train_once(tmp_path, counting):
     assert (tmp_path / "fig3c" / "fig3c.png").exists()
 
 
+def test_listed_order_runs_the_conditions_as_declared(tmp_path, counting):
+    """--order listed: panel by panel, each panel's conditions in their order (control
+    first), instead of the longest first."""
+    panels = [(PANELS[n], tmp_path / n) for n in ("fig2c", "fig3c")]
+    experiments.run_panels(
+        panels, tmp_path, realizations=2, games=5, preset="debug", progress=False,
+        order="listed",
+    )  # fmt: skip
+    trained = [c[2].relative_to(tmp_path).as_posix() for c in counting.calls]
+    assert trained == ["fig2c/no-dreaming", "fig2c/dreaming", "fig3c/planning-n-fut-1"]
+    with pytest.raises(ExperimentError, match="order .fast."):
+        experiments.run_panels(panels, tmp_path, progress=False, order="fast")
+
+
 def test_a_finished_sibling_panel_is_reused_not_retrained(tmp_path, counting):
     run_panel(
         PANELS["fig2c"], tmp_path / "fig2c", realizations=2, games=5, preset="debug", progress=False

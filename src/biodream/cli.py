@@ -368,6 +368,14 @@ def _reproduce_parser(sub) -> None:
     r.add_argument(
         "--skip", type=_names, default=[], metavar="COND[,COND]", help="do not run these conditions"
     )
+    r.add_argument(
+        "--order",
+        choices=["longest", "listed"],
+        default="longest",
+        help="which trainings start first: the longest (the pool ends soonest), or the "
+        "panels' and their conditions' order as given (controls first: pairs finish together "
+        "when a run must stop before the end)",
+    )
     add_backend_options(r)
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_tensorboard_option(r)
@@ -783,6 +791,7 @@ def cmd_reproduce(a: argparse.Namespace) -> int:
         backend=a.backend,
         address=a.address,
         tensorboard=_tensorboard(a),
+        order=a.order,
     )
     for p, out in zip(panels, outs, strict=True):
         print(f"{p.name}: figures and stats in {out}")

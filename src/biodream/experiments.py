@@ -14,7 +14,7 @@ from typing import Any
 
 from biodream import figures, stats
 from biodream.config import Config
-from biodream.panels import Panel, condition_config, condition_dirs, get_panel
+from biodream.panels import ExperimentError, Panel, condition_config, condition_dirs, get_panel
 from biodream.scheduling import (
     copy_run,
     execute_tasks,
@@ -57,14 +57,18 @@ def run_panels(
     backend: str = "local",
     address: str | None = None,
     tensorboard: Path | None = None,
+    order: str = "longest",
 ) -> list[Path]:
     """:func:`run_panel` for several panels (panel, out) in one pool of ``jobs`` workers.
 
     A condition two panels share (the same config) trains once and is copied; finished
     runs under ``shared_root/<panel>/<condition>/`` are reused the same way (None: never).
-    The longest trainings start first.  Every panel is drawn at the end.  Returns the output
-    dirs.
+    ``order="longest"``: the longest trainings start first; ``"listed"``: in the order of
+    ``panels`` and of each panel's conditions.  Every panel is drawn at the end.  Returns
+    the output dirs.
     """
+    if order not in ("longest", "listed"):
+        raise ExperimentError(f"order {order!r} (valid: longest, listed)")
     plans = []
     finished = finished_runs(shared_root) if shared_root is not None else {}
     for panel, out in panels:
@@ -101,7 +105,8 @@ def run_panels(
                 f"{skipped} condition(s) already done",
                 flush=True,
             )
-    tasks.sort(key=lambda t: -training_cost(t[0]))
+    if order == "longest":
+        tasks.sort(key=lambda t: -training_cost(t[0]))
     execute_tasks(tasks, jobs, progress, backend, address, tensorboard)
     for src, dst in copies:
         copy_run(src, dst)
