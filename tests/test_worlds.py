@@ -341,6 +341,29 @@ def test_encoder_train_saves_centring_scaling_provenance(small_encoder):
         make_world("boxing-pixels", 0, encoder=str(out), encoder_arch="conv")
 
 
+def test_a_boxing_run_records_which_encoder_it_used(small_encoder, tmp_path):
+    """timing.json keeps the encoder's folder, arch and the SHA-256 of its weights file."""
+    import hashlib
+    import json
+
+    from biodream.config import resolve
+    from biodream.training import train
+
+    out, _ = small_encoder
+    cfg = resolve(
+        "debug", [f"world_options.encoder={out}", "phases.T=5"], world="boxing-pixels", games=1
+    )
+    run = train(cfg, tmp_path / "run", progress=False)
+    world = json.loads((run / "timing.json").read_text())["code"][0]["world"]
+    digest = hashlib.sha256((out / "encoder.safetensors").read_bytes()).hexdigest()
+    assert world == {
+        "encoder": str(out.resolve()),
+        "encoder_arch": "paper",
+        "encoder_sha256": digest,
+    }
+    assert make_world("pong-ram", 0).sources() == {}
+
+
 @pytest.mark.parametrize(
     ("kw", "fragment"),
     [

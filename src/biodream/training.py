@@ -310,7 +310,7 @@ def _play_games(run: RunDir, system: System, progress, resume, on_rows, trust_pi
     run.write_config()
     start = load_checkpoint(run, system, trust_pickle) if resume else 0
     run.truncate_metrics(start)
-    clock = TrainingClock(run.path / "timing.json", start)
+    clock = TrainingClock(run.path / "timing.json", start, system.worlds[0].sources())
     bar = None
     if progress:
         from tqdm import tqdm
@@ -366,10 +366,12 @@ class TrainingClock:
     ``games`` (the last checkpoint), summed over the sessions of a resumed run, and
     ``blocks``: [first game, games, seconds] of each stretch between two checkpoints, so that
     a run's time per game can be followed over the run (``biodream bench --trend``), and
-    ``code``: which code ran each session (:func:`biodream.provenance.provenance`).
+    ``code``: which code ran each session (:func:`biodream.provenance.provenance`) and,
+    under ``world``, the files its world was made from (``World.sources``: an encoder's
+    weights and their SHA-256).
     ``from_game`` is 0 unless the run began before this file existed."""
 
-    def __init__(self, path: Path, start: int):
+    def __init__(self, path: Path, start: int, world: dict | None = None):
         self.path, self.t0 = path, time.perf_counter()
         self.before, self.sessions, self.from_game = 0.0, 1, start
         self.blocks: list[list[float]] = []
@@ -384,7 +386,10 @@ class TrainingClock:
                 self.code = list(saved.get("code", []))
             except (ValueError, KeyError, TypeError):
                 pass  # for people only: a damaged file restarts the count from ``start``
-        self.code.append({"from_game": start, **provenance()})
+        session = {"from_game": start, **provenance()}
+        if world:
+            session["world"] = world
+        self.code.append(session)
 
     def write(self, games: int) -> None:
         now = time.perf_counter()

@@ -15,17 +15,19 @@ only says which actions it offers, how ξ is read off the emulator and how ξ is
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import os
 from abc import abstractmethod
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
 from biodream.worlds.base import CALIBRATION_SEED, World, WorldError, WorldSpec
 from biodream.worlds.encoders import (
     ARCHS,
+    WEIGHTS_FILE,
     AutoencoderEncoder,
     Encoder,
     IdentityEncoder,
@@ -364,6 +366,15 @@ def _load_cached(path: str, mtime: float):
     return load_encoder(path)
 
 
+@functools.lru_cache(maxsize=4)
+def _sha256(path: str, mtime: float) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def _boxing_encoder(encoder: str | None, arch: str | None):
     if arch is not None and arch not in ARCHS:
         raise WorldError(f"boxing-pixels: encoder_arch {arch!r} (valid: {', '.join(ARCHS)})")
@@ -382,7 +393,13 @@ def _boxing_encoder(encoder: str | None, arch: str | None):
     model, meta = _load_cached(str(p.resolve()), cfg.stat().st_mtime if cfg.exists() else 0.0)
     if arch is not None and model.arch != arch:
         raise WorldError(f"encoder {encoder}: arch {model.arch!r}, encoder_arch asks {arch!r}")
-    return model, meta
+    weights = cfg.parent / WEIGHTS_FILE
+    source = {
+        "encoder": str(cfg.parent.resolve()),
+        "encoder_arch": model.arch,
+        "encoder_sha256": _sha256(str(weights.resolve()), weights.stat().st_mtime),
+    }
+    return model, meta, source
 
 
 class BoxingPixels(AtariWorld):
@@ -410,7 +427,7 @@ class BoxingPixels(AtariWorld):
         sticky: float = STICKY,
         frameskip: int = FRAMESKIP,
     ):
-        model, meta = _boxing_encoder(encoder, encoder_arch)
+        model, meta, self._source = _boxing_encoder(encoder, encoder_arch)
         self.encoder_arch = model.arch
         if model.n_in != N_PIXELS:
             raise WorldError(f"encoder {encoder}: input size {model.n_in}, Boxing needs {N_PIXELS}")
@@ -434,6 +451,10 @@ class BoxingPixels(AtariWorld):
     def _observe(self) -> np.ndarray:
         self._ale.getScreenGrayscale(self._gray)
         return self._encoder.encode(self._gray.ravel() / 255.0)
+
+    def sources(self) -> dict[str, Any]:
+        """The encoder's folder, architecture and the SHA-256 of its weights file."""
+        return dict(self._source)
 
     def draw(self, xi: np.ndarray) -> np.ndarray:
         """decoder(ξ) as a gray (210, 160) uint8 frame."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -79,6 +80,11 @@ class World(ABC):
     @abstractmethod
     def frame(self) -> np.ndarray:
         """The current real frame as uint8 (H, W) or (H, W, 3)."""
+
+    def sources(self) -> dict[str, Any]:
+        """The files this world was made from beyond its code (e.g. an encoder's weights and
+        their SHA-256), kept in the run's ``timing.json``; none by default."""
+        return {}
 
     def draw_bounds(self, D: int) -> tuple[np.ndarray, np.ndarray]:
         """The range of ξ that :meth:`draw`'s bars span: the spec's bounds, else [0, 1]."""
