@@ -27,6 +27,7 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -46,7 +47,7 @@ def dream_forms(cfg: Config) -> dict[str, dict]:
     """The dreams compared: each start of :data:`FORMS` with the run's other dream options,
     and the run's own start with the traces F reset or carried the other way round (what
     the game's traces add to a dream, SPEC §6a.2)."""
-    forms = {f: {"dream_init": f} for f in FORMS}
+    forms: dict[str, dict[str, Any]] = {f: {"dream_init": f} for f in FORMS}
     own, carry = cfg.phases.dream_init, not cfg.phases.dream_reset_traces
     forms[f"{own}, F {'reset' if carry else 'carried'}"] = {
         "dream_init": own,
@@ -104,7 +105,10 @@ def _config(cfg: Config, **phases) -> Config:
 def _flat(G: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, N·N) of G_rec and (B, K·N) of G_out, kept in bfloat16 (float32's range, 3
     significant digits: cosines to about 1e-3; 100 games of N = 500 then fit in memory)."""
-    return tuple(g.detach().reshape(g.shape[0], -1).to("cpu", torch.bfloat16) for g in G)
+    return cast(
+        "tuple[torch.Tensor, torch.Tensor]",
+        tuple(g.detach().reshape(g.shape[0], -1).to("cpu", torch.bfloat16) for g in G),
+    )
 
 
 def _f64(x, b: int) -> np.ndarray:
@@ -242,11 +246,13 @@ def diagnose(
     half = games // 2
     bar = _bar(games + len(plans) * half, progress)
 
-    G_real: list[tuple[np.ndarray, np.ndarray]] = []
+    G_real: list[tuple[torch.Tensor, torch.Tensor]] = []
     forms = dream_forms(cfg)
-    G_dream = {f: [] for f in forms}
+    G_dream: dict[str, list[tuple[torch.Tensor, torch.Tensor]]] = {f: [] for f in forms}
     real_reward, errs, bases, r_hat_sum, r_real_sum = [], [], [], [], []
-    dream_stats = {f: {"ret": [], "mean": [], "spread": [], "in_play": []} for f in forms}
+    dream_stats: dict[str, dict[str, list[Any]]] = {
+        f: {"ret": [], "mean": [], "spread": [], "in_play": []} for f in forms
+    }
     for i in range(games):
         g = cfg.games + i  # random streams beyond the run's own games
         system.cfg = base
@@ -279,7 +285,7 @@ def diagnose(
             if in_play is not None:
                 st["in_play"].append(in_play(dxi[w:]).sum(0))
         bar.update(1)
-    G_plan = {}
+    G_plan: dict[int, list[tuple[torch.Tensor, torch.Tensor]]] = {}
     for n_fut in plans:
         pcfg = _config(cfg, n_fut=n_fut, n_dreams=0)
         pcfg = pcfg.model_copy(

@@ -7,6 +7,7 @@ with a one-line message naming the valid choices.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -109,7 +110,8 @@ def make_world(name: str, seed: int, **options: Any) -> World:
         return GymWorld(env_id, seed, **_checked(name, options))
     from biodream.worlds import atari, toy
 
-    classes: dict[str, type[World]] = {
+    # the concrete classes' constructors take (seed, **options); World itself declares none
+    classes: dict[str, Callable[..., World]] = {
         "pong-ram": atari.PongRam,
         "pong-pixels": atari.PongPixels,
         "boxing-pixels": atari.BoxingPixels,

@@ -102,7 +102,8 @@ CONV_CHANNELS = (8, 16, 32, 32)
 def _code_activation(name: str) -> list[nn.Module]:
     if name not in CODE_ACTIVATIONS:
         raise ValueError(f"code_activation {name!r} (valid: {', '.join(CODE_ACTIVATIONS)})")
-    return {"linear": [], "tanh": [nn.Tanh()], "relu": [nn.ReLU()]}[name]
+    layers: dict[str, list[nn.Module]] = {"linear": [], "tanh": [nn.Tanh()], "relu": [nn.ReLU()]}
+    return layers[name]
 
 
 class _Centred(nn.Module):
@@ -119,6 +120,9 @@ class _Centred(nn.Module):
     code: int
     code_activation: str
     output: str
+    encoder: nn.Module
+    decoder: nn.Module
+    input_mean: torch.Tensor  # a buffer (register_buffer in _init_centring)
 
     def _init_centring(self, n_in: int, output: str) -> None:
         if output not in ("residual", "sigmoid"):
@@ -210,6 +214,7 @@ class ConvAutoencoder(_Centred):
     """
 
     arch = "conv"
+    input_scale: torch.Tensor  # a buffer (register_buffer in __init__)
 
     def __init__(
         self,

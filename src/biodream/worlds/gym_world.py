@@ -184,8 +184,8 @@ class GymWorld(World):
                 obs, _ = env.reset()
                 xs.append(self._encode(obs))
         env.close()
-        xs = np.array(xs)
-        rmin, rmax = xs.min(0), xs.max(0)
+        X = np.array(xs)
+        rmin, rmax = X.min(0), X.max(0)
         rscale = np.where(rmax - rmin > 0, rmax - rmin, 1.0)
         offset = np.where(finite, lo, rmin) if identity else rmin
         scale = np.where(finite, hi - lo, rscale) if identity else rscale
