@@ -20,6 +20,7 @@ observed range, as dreams clip.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -27,7 +28,10 @@ import torch
 from ..inputs import InputCode, n_inputs
 from . import InteropError, need
 
-gym = need("gymnasium", "dev")
+if TYPE_CHECKING:
+    import gymnasium as gym
+else:
+    gym = need("gymnasium", "dev")
 
 
 def load_world_model(run_dir: Path | str, realization: int = 0, device: str = "cpu"):
@@ -57,7 +61,7 @@ def load_world_model(run_dir: Path | str, realization: int = 0, device: str = "c
 class DreamEnv(gym.Env):
     """Realization ``realization`` of the run in ``run_dir`` as a Gymnasium environment."""
 
-    metadata = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(
         self,

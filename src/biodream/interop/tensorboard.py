@@ -9,8 +9,12 @@ realization b at step = game; empty values (no dream yet) are skipped. Hooked in
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import need
+
+if TYPE_CHECKING:
+    from torch.utils.tensorboard import SummaryWriter
 
 KEYS = ("realization", "seed", "game")
 """Columns that identify a row rather than measure the game."""
@@ -27,7 +31,7 @@ class TensorBoardLogger:
     def __init__(self, log_dir: Path | str):
         self.log_dir = Path(log_dir)
         self._tb = need("torch.utils.tensorboard", "tensorboard", "tensorboard")
-        self.writer = None
+        self.writer: SummaryWriter | None = None
 
     def __call__(self, rows: list[dict]) -> None:
         if not rows:
