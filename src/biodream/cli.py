@@ -194,7 +194,7 @@ def add_config_flags(p: argparse.ArgumentParser, *flags: str) -> None:
         choices = list(get_args(ann)) if get_origin(ann) is Literal else None
         p.add_argument(
             *names,
-            type=f.type,
+            type=f.type if f.type is not None else str,  # argparse's default is str
             choices=choices,
             default=None,
             metavar=f.metavar,
