@@ -544,6 +544,7 @@ def test_a_study_panel_writes_its_contrasts(tmp_path):
     others = list(p.conditions)[1:]
     assert all(label in text for label in others) and "Holm over 2 contrasts" in text
     assert "from game 50" in text
+    assert (tmp_path / "dream-critic.png").stat().st_size > 0  # plot_study: curves + AUC dots
 
 
 def test_the_confirmation_panel_is_the_pre_registered_protocol():

@@ -26,7 +26,7 @@ class ExperimentError(ValueError):
     """A panel that cannot be run as asked (unknown name, a run directory in the way)."""
 
 
-CURVE_PLOTS = ("curves", "final_vs_nfut")
+CURVE_PLOTS = ("curves", "final_vs_nfut", "study")
 """Figure functions that compare conditions (these panels also get ``stats.csv``)."""
 INSPECTION_PLOTS = ("perception", "dream_frames", "raster", "planning")
 """Figure functions that read the records of one trained run."""
@@ -77,7 +77,7 @@ def _study(name: str, title: str, reports: str, conditions: dict[str, list[str]]
     """A screening study of this project (issue 15): Pong from RAM, 10 x 1000 games, curves,
     not a panel of the paper (``reproduce all`` leaves it out)."""
     return _curves(
-        name, title, "pong-ram", reports, conditions=conditions, games=1000, plot="curves",
+        name, title, "pong-ram", reports, conditions=conditions, games=1000, plot="study",
         paper=False, extra={"control": next(iter(conditions)), "first_game": 50},
     )  # fmt: skip
 
@@ -178,7 +178,7 @@ def confirmation(
             b: [*control, f"phases.replay_updates={updates}", offset],
         },
         realizations=30,
-        plot="curves",
+        plot="study",
         paper=False,
         extra={"control": [a, b], "first_game": 50, "threshold": -0.5},
     )
