@@ -1,8 +1,8 @@
-"""Issue 15's screening report, from the committed runs beside this file (or a root given).
+"""Issue 15's screening report, from the committed runs under docs/results (or a root given).
 
     python docs/results/dream-screening/report.py [ROOT]   # > report.txt
 
-ROOT holds one folder per study panel (dream-variants, dream-critic, dream-readouts) with
+ROOT (default docs/results) holds one folder per study panel (dream-variants, dream-critic, dream-readouts) with
 one folder per condition (metrics.csv, config.json), as `biodream reproduce` writes them.
 Every variant is tested against the no-dreaming control of the same learner, on the
 pre-registered endpoint (docs/dreams-that-pay.md): the per-realization AUC over the 50-game
@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from biodream import stats
+from biodream.config import load_config
 from biodream.panels import condition_dirs, get_panel
 
 FIRST_GAME = 50
@@ -33,10 +34,17 @@ BASE = "dreaming"
 """The base learner's dream: the reference of the variants, not a candidate."""
 
 
+def finished(d: Path) -> bool:
+    """Every realization of the condition has all its games (committed data has no DONE)."""
+    if not (d / "config.json").exists() or not stats.run_parts(d):
+        return False
+    return stats.load_metrics(d).n_games == load_config(str(d / "config.json")).games
+
+
 def contrasts_of(panel: str, root: Path, pairs: dict[str, str]) -> list[stats.Contrast]:
     """(condition, control) pairs of one study panel, the finished conditions only."""
     dirs = condition_dirs(get_panel(panel), root / panel)
-    done = {k: d for k, d in dirs.items() if (d / "DONE").exists()}
+    done = {k: d for k, d in dirs.items() if finished(d)}
     missing = [k for k in {*pairs, *pairs.values()} if k not in done]
     if missing:
         print(f"{panel}: not finished: {', '.join(sorted(missing))}")
@@ -53,7 +61,7 @@ def dream_summary(panel: str, root: Path) -> list[str]:
     250 games)."""
     lines = []
     for label, d in condition_dirs(get_panel(panel), root / panel).items():
-        if not (d / "DONE").exists():
+        if not finished(d):
             continue
         m = stats.load_metrics(d)
         r, dr, err = m.reward, m.columns["dream_return"], m.columns["model_xi_error"]
@@ -105,4 +113,4 @@ def main(root: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).parent)
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parent.parent)
