@@ -559,3 +559,15 @@ def test_the_confirmation_panel_is_the_pre_registered_protocol():
     assert a.phases.n_dreams == 0 and a.phases.n_fut == 0 and a.phases.replay_updates == 0
     assert b.phases.n_dreams == 0 and b.phases.replay_updates == 1
     assert p.extra["control"] == list(p.conditions)[1:] and p.extra["threshold"] == -0.5
+
+
+def test_the_confirmation_is_tested_against_both_controls(tmp_path):
+    p = panels.confirmation("reward baseline", ["phases.dream_baseline=0.99"], 1)
+    rng = np.random.default_rng(0)
+    for i, (label, d) in enumerate(condition_dirs(p, tmp_path).items()):
+        rewards = -1.0 + 0.3 * (i == 0) + 0.1 * rng.standard_normal((30, 100))
+        write_done(d, condition_config(p, label, games=100), rewards)
+    experiments.redraw(p, tmp_path, quiet=True)  # a Panel, not only a registered name
+    text = (tmp_path / "contrasts.txt").read_text()
+    assert "Holm over 2 contrasts" in text and "(a) no model use" in text
+    assert "(b) 1 equal update" in text and (tmp_path / "dream-confirm.png").exists()

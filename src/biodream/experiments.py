@@ -111,7 +111,7 @@ def run_panels(
     for src, dst in copies:
         copy_run(src, dst)
     for panel, out in panels:
-        redraw(panel.name, out)
+        redraw(panel, out)
     return [Path(out) for _, out in panels]
 
 
@@ -120,12 +120,13 @@ def reproduce(name: str, out: Path | None = None, **kwargs: Any) -> Path:
     return run_panel(get_panel(name), Path(out) if out else Path("runs") / name, **kwargs)
 
 
-def redraw(name: str, out: Path, quiet: bool = False) -> list[Path]:
-    """From saved runs only: draw panel ``name`` and, for curve panels, write
-    ``stats.csv`` / ``stats.txt`` (and print the table unless ``quiet``)."""
-    panel = get_panel(name)
+def redraw(name: str | Panel, out: Path, quiet: bool = False) -> list[Path]:
+    """From saved runs only: draw panel ``name`` (a name or a :class:`Panel`) and, for curve
+    panels, write ``stats.csv`` / ``stats.txt`` and, with ``extra["control"]``,
+    ``contrasts.txt`` (and print them unless ``quiet``)."""
+    panel = get_panel(name) if isinstance(name, str) else name
     out = Path(out)
-    paths = figures.draw_panel(name, out)
+    paths = figures.draw_panel(panel, out)
     if not panel.inspection:
         dirs = {k: d for k, d in condition_dirs(panel, out).items() if stats.run_parts(d)}
         table = stats.summarize(dirs, threshold=panel.extra.get("threshold", 0.0))
@@ -134,9 +135,11 @@ def redraw(name: str, out: Path, quiet: bool = False) -> list[Path]:
         (out / "stats.txt").write_text(text + "\n")
         paths.append(out / "stats.txt")
         control = panel.extra.get("control")
+        controls = [control] if isinstance(control, str) else list(control or [])
         first = panel.extra.get("first_game", stats.BLOCK)
-        if control in dirs and min(r.games for r in table.rows) > first:  # a block from there
-            contrast = stats.format_contrasts(stats.contrasts(dirs, control, first), first)
+        ready = controls and all(c in dirs for c in controls)
+        if ready and min(r.games for r in table.rows) > first:  # a block from there
+            contrast = stats.format_contrasts(stats.contrasts(dirs, controls, first), first)
             (out / "contrasts.txt").write_text(contrast + "\n")
             paths.append(out / "contrasts.txt")
             text += "\n\n" + contrast

@@ -442,11 +442,12 @@ PLOTS = {
 """``Panel.plot`` → figure function(panel, run_dir) -> [png, pdf]."""
 
 
-def draw_panel(panel_name: str, run_dir: Path) -> list[Path]:
-    """Draw panel ``panel_name`` from the saved runs under ``run_dir``; returns the files."""
-    panel = get_panel(panel_name)
+def draw_panel(panel_name: str | Panel, run_dir: Path) -> list[Path]:
+    """Draw panel ``panel_name`` (a name or a :class:`Panel`) from the saved runs under
+    ``run_dir``; returns the files."""
+    panel = get_panel(panel_name) if isinstance(panel_name, str) else panel_name
     if panel.plot not in PLOTS:
-        raise FigureError(f"{panel_name}: unknown plot {panel.plot!r} (valid: {', '.join(PLOTS)})")
+        raise FigureError(f"{panel.name}: unknown plot {panel.plot!r} (valid: {', '.join(PLOTS)})")
     return PLOTS[panel.plot](panel, Path(run_dir))
 
 
