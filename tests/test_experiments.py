@@ -545,6 +545,13 @@ def test_a_study_panel_writes_its_contrasts(tmp_path):
     assert all(label in text for label in others) and "Holm over 2 contrasts" in text
     assert "from game 50" in text
     assert (tmp_path / "dream-critic.png").stat().st_size > 0  # plot_study: curves + AUC dots
+    # an unfinished condition (150 of 200 games) is left out of the contrasts, and said so
+    last = condition_dirs(p, tmp_path)[others[-1]]
+    lines = (last / "metrics.csv").read_text().splitlines()
+    (last / "metrics.csv").write_text("\n".join(lines[: 1 + 10 * 150]) + "\n")
+    experiments.redraw("dream-critic", tmp_path, quiet=True)
+    text = (tmp_path / "contrasts.txt").read_text()
+    assert "Holm over 1 contrasts" in text and f"left out: {others[-1]}" in text
 
 
 def test_the_confirmation_panel_is_the_pre_registered_protocol():

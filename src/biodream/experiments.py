@@ -137,9 +137,20 @@ def redraw(name: str | Panel, out: Path, quiet: bool = False) -> list[Path]:
         control = panel.extra.get("control")
         controls = [control] if isinstance(control, str) else list(control or [])
         first = panel.extra.get("first_game", stats.BLOCK)
-        ready = controls and all(c in dirs for c in controls)
-        if ready and min(r.games for r in table.rows) > first:  # a block from there
-            contrast = stats.format_contrasts(stats.contrasts(dirs, controls, first), first)
+        # contrasts of finished conditions only: a shorter run's AUC misses its best blocks
+        games = {r.condition: r.games for r in table.rows}
+        done = {k: d for k, d in dirs.items() if games[k] == figures.run_config(d).games}
+        long_enough = all(games[k] > first for k in done)  # a block starts at first_game
+        if (
+            controls
+            and all(c in done for c in controls)
+            and len(done) > len(controls)
+            and (long_enough)
+        ):
+            contrast = stats.format_contrasts(stats.contrasts(done, controls, first), first)
+            unfinished = [k for k in dirs if k not in done]
+            if unfinished:
+                contrast += f"\n(not finished, left out: {', '.join(unfinished)})"
             (out / "contrasts.txt").write_text(contrast + "\n")
             paths.append(out / "contrasts.txt")
             text += "\n\n" + contrast
