@@ -145,7 +145,7 @@ def redraw(name: str | Panel, out: Path, quiet: bool = False) -> list[Path]:
             controls
             and all(c in done for c in controls)
             and len(done) > len(controls)
-            and (long_enough)
+            and long_enough
         ):
             contrast = stats.format_contrasts(stats.contrasts(done, controls, first), first)
             unfinished = [k for k in dirs if k not in done]
