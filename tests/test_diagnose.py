@@ -122,6 +122,16 @@ def test_cosine_of_expected_updates() -> None:
     assert abs(Z["plain"]) < 0.3
 
 
+def test_diagnose_captures_no_equal_update_replays() -> None:
+    """A run of the equal-update control: diagnose's captured update must be the one it asks
+    for (a plan's, a dream's), not the game's evidence replayed after it."""
+    from biodream.diagnose import _config
+
+    cfg = resolve("authors", [*SMALL, "phases.replay_updates=3"], world="pong-ram")
+    assert _config(cfg, n_fut=2).phases.replay_updates == 0
+    assert _config(cfg, n_fut=2).phases.n_fut == 2
+
+
 def test_compare_command(run_dir: Path, tmp_path: Path) -> None:
     """`biodream compare` prints reproduce's table for any conditions and writes it."""
     p = biodream("compare", f"one={run_dir}", f"again={run_dir}", "--out", str(tmp_path / "c"))

@@ -561,18 +561,28 @@ def test_the_confirmation_panel_is_the_pre_registered_protocol():
     assert p.realizations == 30 and p.games == 2000 and not p.paper
     cfgs = {label: condition_config(p, label) for label in p.conditions}
     assert all(c.realization_offset == 100 for c in cfgs.values())  # never screened (0-9)
-    variant, a, b = cfgs.values()
+    a, b, variant = cfgs.values()  # the controls first
     assert variant.phases.dream_baseline == 0.99 and variant.phases.n_dreams == 1
     assert a.phases.n_dreams == 0 and a.phases.n_fut == 0 and a.phases.replay_updates == 0
-    assert b.phases.n_dreams == 0 and b.phases.replay_updates == 1
-    assert p.extra["control"] == list(p.conditions)[1:] and p.extra["threshold"] == -0.5
+    assert b.phases.n_dreams == 0 and b.phases.replay_updates == 1 and not b.agent.dream_adam
+    assert p.extra["control"] == list(p.conditions)[:2] and p.extra["threshold"] == -0.5
+    # dreams on their own Adam state: the replays take it too
+    own = panels.confirmation("4 dreams", ["phases.n_dreams=4", "agent.dream_adam=true"], 4)
+    b4 = condition_config(own, list(own.conditions)[1])
+    assert b4.agent.dream_adam and b4.phases.replay_updates == 4
+
+
+def test_the_readouts_study_pairs_each_arm_with_itself_without_dreaming():
+    pairs = panels.get_panel("dream-readouts").extra["control"]
+    assert ("fixed W, dreaming", "fixed W, no dreaming") in pairs
+    assert all(c == k.replace("dreaming", "no dreaming") for k, c in pairs) and len(pairs) == 4
 
 
 def test_the_confirmation_is_tested_against_both_controls(tmp_path):
     p = panels.confirmation("reward baseline", ["phases.dream_baseline=0.99"], 1)
     rng = np.random.default_rng(0)
     for i, (label, d) in enumerate(condition_dirs(p, tmp_path).items()):
-        rewards = -1.0 + 0.3 * (i == 0) + 0.1 * rng.standard_normal((30, 100))
+        rewards = -1.0 + 0.3 * (i == 2) + 0.1 * rng.standard_normal((30, 100))
         write_done(d, condition_config(p, label, games=100), rewards)
     experiments.redraw(p, tmp_path, quiet=True)  # a Panel, not only a registered name
     text = (tmp_path / "contrasts.txt").read_text()

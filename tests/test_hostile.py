@@ -570,20 +570,17 @@ def test_reproduce_sigterm_stops_workers_after_their_game(tmp_path):
         assert not (d / "DONE").exists()
 
 
-def test_reproduce_stops_when_its_workers_are_stopped_from_outside(tmp_path):
-    """A SIGTERM sent to the workers only (a scheduler, `kill`): each ends after its game with
-    a checkpoint, and the parent says interrupted (exit 130), draws nothing, marks nothing."""
+def test_reproduce_stops_when_a_worker_is_stopped_from_outside(tmp_path):
+    """A SIGTERM sent to one worker only (a scheduler, `kill`): the parent stops the others
+    too, each ends after its game with a checkpoint, and the parent says interrupted (exit
+    130), draws nothing, marks nothing."""
     out = tmp_path / "fig2c"
     p = _reproduce(out)
     wait_for(p, lambda: all(rows(d) >= 2 for d in _training(out)))
     helpers = _descendants(p.pid) - _descendants_below(p.pid)
     workers = _descendants(p.pid) - helpers  # the forkserver's children: the trainings
     assert len(workers) >= 2
-    for pid in workers:
-        try:
-            os.kill(pid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
+    os.kill(min(workers), signal.SIGTERM)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     assert "Traceback" not in err and "interrupted" in err

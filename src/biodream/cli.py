@@ -373,8 +373,8 @@ def _reproduce_parser(sub) -> None:
         choices=["longest", "listed"],
         default="longest",
         help="which trainings start first: the longest (the pool ends soonest), or the "
-        "panels' and their conditions' order as given (controls first: pairs finish together "
-        "when a run must stop before the end)",
+        "panels' and their conditions' order as given (the studies list their controls first, "
+        "so pairs finish together when a pool must stop before the end)",
     )
     add_backend_options(r)
     r.add_argument("--no-progress", action="store_true", help="no progress bars")

@@ -97,7 +97,8 @@ def _config(cfg: Config, **phases) -> Config:
                 update={"start_learn": 0, "learn_awake": True, "learn_dream": True}
             ),
             "model": cfg.model.model_copy(update={"freeze_after": 0}),
-            "phases": cfg.phases.model_copy(update=phases),
+            # no equal-update replays: the captured update must be the one asked for
+            "phases": cfg.phases.model_copy(update={"replay_updates": 0, **phases}),
         }
     )
 

@@ -135,19 +135,18 @@ def redraw(name: str | Panel, out: Path, quiet: bool = False) -> list[Path]:
         (out / "stats.txt").write_text(text + "\n")
         paths.append(out / "stats.txt")
         control = panel.extra.get("control")
-        controls = [control] if isinstance(control, str) else list(control or [])
         first = panel.extra.get("first_game", stats.BLOCK)
         # contrasts of finished conditions only: a shorter run's AUC misses its best blocks
         games = {r.condition: r.games for r in table.rows}
         done = {k: d for k, d in dirs.items() if games[k] == figures.run_config(d).games}
-        long_enough = all(games[k] > first for k in done)  # a block starts at first_game
-        if (
-            controls
-            and all(c in done for c in controls)
-            and len(done) > len(controls)
-            and long_enough
-        ):
-            contrast = stats.format_contrasts(stats.contrasts(done, controls, first), first)
+        # the panel's pairs (extra["control"]: a label, labels, or pairs) among finished runs
+        pairs = [
+            (k, c)
+            for k, c in stats.contrast_pairs(control or [], list(dirs))
+            if k in done and c in done
+        ]
+        if pairs and all(stats.has_blocks_from(games[k], first) for k in done):
+            contrast = stats.format_contrasts(stats.contrasts(done, pairs, first), first)
             unfinished = [k for k in dirs if k not in done]
             if unfinished:
                 contrast += f"\n(not finished, left out: {', '.join(unfinished)})"

@@ -233,40 +233,44 @@ def plot_curves(panel: Panel, run_dir: Path) -> list[Path]:
 
 def plot_study(panel: Panel, run_dir: Path) -> list[Path]:
     """A study of many conditions (issue 15): left, the realization-mean block curve of each
-    (its s.e.m. shaded, one colour each); right, each realization's AUC from the panel's
-    ``first_game`` (dots) and the condition's mean (bar), the control's mean dashed."""
+    (its s.e.m. shaded, one colour each, the controls thicker); right, each realization's AUC
+    from the panel's ``first_game`` (dots) and the condition's mean (bar), a single control's
+    mean dashed. Unfinished runs are drawn and labelled as such."""
     dirs = _present(panel, run_dir)
     first = panel.extra.get("first_game", stats.BLOCK)
-    control = panel.extra.get("control")
-    control = control if isinstance(control, str) else None
+    pairs = stats.contrast_pairs(panel.extra.get("control") or [], list(dirs))
+    controls = {c for _, c in pairs}
     cmap = plt.get_cmap("tab10" if len(dirs) <= 10 else "tab20")
     colours = [cmap(i) for i in range(cmap.N)]
     fig, (ax, bx) = plt.subplots(
         1, 2, figsize=(9.0, 3.8), layout="constrained", width_ratios=(3, 2)
     )
     labels = list(dirs)
+    names = []
     for i, label in enumerate(labels):
         m = stats.load_metrics(dirs[label])
+        games = run_config(dirs[label]).games
+        names.append(label if m.n_games >= games else f"{label} ({m.n_games}/{games} games)")
         x, y, _ = stats.block_curve(m)
         c = colours[i % len(colours)]
         mean = y.mean(axis=0)
         if len(y) > 1:
             sem = y.std(axis=0, ddof=1) / np.sqrt(len(y))
             ax.fill_between(x, mean - sem, mean + sem, color=c, alpha=0.15, lw=0)
-        ax.plot(x, mean, color=c, lw=2.0 if label == control else 1.3, label=label)
-        if m.n_games > first:
+        ax.plot(x, mean, color=c, lw=2.0 if label in controls else 1.3, label=names[-1])
+        if stats.has_blocks_from(m.n_games, first):
             a = stats.auc(m, first_game=first)
             rng = np.random.default_rng(i)
             bx.scatter(a, i + rng.uniform(-0.15, 0.15, a.size), color=c, s=10, zorder=3)
             bx.plot([a.mean()] * 2, [i - 0.3, i + 0.3], color=c, lw=2.5)
-            if label == control:
+            if controls == {label}:
                 bx.axvline(a.mean(), color=c, ls="--", lw=1.0)
     if panel.extra.get("ylim"):
         ax.set_ylim(*panel.extra["ylim"])
     ax.set_xlabel(f"interactions (x {stats.INTERACTION_UNIT:,})")
     ax.set_ylabel(f"reward per game (mean of {stats.BLOCK}, over realizations)")
     ax.legend(fontsize=6, frameon=False, ncol=2)
-    bx.set_yticks(range(len(labels)), labels, fontsize=6)
+    bx.set_yticks(range(len(labels)), names, fontsize=6)
     bx.invert_yaxis()
     bx.set_xlabel(f"AUC per realization (blocks from game {first})")
     fig.suptitle(panel.title, fontsize=8)

@@ -73,12 +73,16 @@ def _curves(name: str, title: str, world: str, reports: str, **fields: Any) -> P
     return Panel(name=name, title=title, world=world, reports=reports, extra=extra, **fields)
 
 
-def _study(name: str, title: str, reports: str, conditions: dict[str, list[str]]) -> Panel:
-    """A screening study of this project (issue 15): Pong from RAM, 10 x 1000 games, curves,
-    not a panel of the paper (``reproduce all`` leaves it out)."""
+def _study(
+    name: str, title: str, reports: str, conditions: dict[str, list[str]], control: Any = None
+) -> Panel:
+    """A screening study of this project (issue 15): Pong from RAM, 10 x 1000 games, not a
+    panel of the paper (``reproduce all`` leaves it out); its contrasts are against
+    ``control`` (a label or (condition, control) pairs; default: the first condition)."""
+    control = next(iter(conditions)) if control is None else control
     return _curves(
         name, title, "pong-ram", reports, conditions=conditions, games=1000, plot="study",
-        paper=False, extra={"control": next(iter(conditions)), "first_game": 50},
+        paper=False, extra={"control": control, "first_game": 50},
     )  # fmt: skip
 
 
@@ -161,11 +165,14 @@ def confirmation(
 ) -> Panel:
     """The pre-registered confirmation of one screened variant (docs/dreams-that-pay.md):
     realizations 100-129 x 2000 games of the variant against (a) the same learner without
-    dreaming or planning (``control``) and (b) the equal-update control, ``control`` plus
+    dreaming or planning (``control``: it must repeat the learner's own options, e.g. the
+    critic or the population code) and (b) the equal-update control, ``control`` plus
     ``updates`` extra agent updates per game from the real game's evidence
-    (``phases.replay_updates``); contrasts on the AUC from game 50, one-sided, Holm."""
+    (``phases.replay_updates``; on the dream Adam state when the variant's dreams have one);
+    contrasts on the AUC from game 50, one-sided, Holm. The controls are listed first."""
     offset = f"realization_offset={CONFIRM_OFFSET}"
     a, b = "(a) no model use", f"(b) {updates} equal update{'s' if updates > 1 else ''}"
+    own_adam = [s for s in sets if s.startswith("agent.dream_adam=")]
     return _curves(
         "dream-confirm",
         f"Issue 15 confirmation: {variant} vs no model use and equal updates "
@@ -173,9 +180,9 @@ def confirmation(
         "pong-ram",
         "- (pre-registered: pays when the AUC shift >= 0.2, Holm p < 0.05 against (a) and (b))",
         conditions={
-            variant: [*sets, offset],
             a: [*control, offset],
-            b: [*control, f"phases.replay_updates={updates}", offset],
+            b: [*control, *own_adam, f"phases.replay_updates={updates}", offset],
+            variant: [*sets, offset],
         },
         realizations=30,
         plot="study",
@@ -313,6 +320,7 @@ PANELS: dict[str, Panel] = {
             "Issue 15 variant 6: population code and fixed W, with and without dreaming",
             "- (follow-up on DYNAP-SE: dreaming ahead with fixed W and population inputs)",
             _READOUTS,
+            control=[(k, k.replace("dreaming", "no dreaming")) for k in _READOUTS if "no" not in k],
         ),
         _study(
             "dream-critic",

@@ -177,6 +177,15 @@ def run_tasks(
 # --------------------------------------------------------------------------- local
 
 
+def _signal_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGTERM to every worker of ``pool``: each finishes its game, checkpoints and stops."""
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        try:
+            os.kill(proc.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+
+
 def _run_local(tasks: list[Task], jobs: int, progress: bool, logs: list) -> None:
     if jobs <= 1 or len(tasks) <= 1:
         for (cfg, d), log in zip(tasks, logs, strict=True):
@@ -195,11 +204,7 @@ def _run_local(tasks: list[Task], jobs: int, progress: bool, logs: list) -> None
         stop.append(signum)
         if len(stop) > 1:
             raise KeyboardInterrupt  # a second one: at once (the workers die with us)
-        for proc in list(getattr(pool, "_processes", {}).values()):
-            try:
-                os.kill(proc.pid, signal.SIGTERM)
-            except ProcessLookupError:
-                pass
+        _signal_workers(pool)
 
     old = {sig: signal.signal(sig, _stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -212,9 +217,13 @@ def _run_local(tasks: list[Task], jobs: int, progress: bool, logs: list) -> None
         while remaining:
             done, remaining = wait(remaining, return_when=FIRST_EXCEPTION)
             for f in done:
-                err = None if f.cancelled() else f.exception()
+                if f.cancelled():
+                    continue
+                err = f.exception()
                 if stop or isinstance(err, KeyboardInterrupt):
-                    interrupted = interrupted or isinstance(err, KeyboardInterrupt)
+                    if isinstance(err, KeyboardInterrupt) and not interrupted and not stop:
+                        interrupted = True  # the others end after their game, too
+                        _signal_workers(pool)
                     for g in remaining:
                         g.cancel()
                     continue

@@ -176,11 +176,21 @@ def final_reward(m: RunMetrics, last: int = FINAL_GAMES) -> np.ndarray:
     return m.reward[:, -last:].mean(axis=1)
 
 
+def first_block(first_game: int, block: int = BLOCK) -> int:
+    """Index of the first ``block``-game block that starts at game ``first_game`` or later."""
+    return -(-first_game // block)
+
+
+def has_blocks_from(n_games: int, first_game: int, block: int = BLOCK) -> bool:
+    """Whether a run of ``n_games`` has a block starting at or after ``first_game``."""
+    return first_block(first_game, block) * block < n_games
+
+
 def auc(m: RunMetrics, block: int = BLOCK, first_game: int = 0) -> np.ndarray:
     """(R,) area under each realization's learning curve: the mean of its block rewards,
     over the blocks that start at game ``first_game`` or later (issue 15: 50)."""
     y = block_curve(m, block)[1]
-    first = -(-first_game // block)  # the first block starting at or after first_game
+    first = first_block(first_game, block)
     if first >= y.shape[1]:
         raise StatsError(f"no {block}-game block starts at game {first_game} or later")
     return y[:, first:].mean(axis=1)
@@ -379,6 +389,20 @@ def format_table(table: StatsTable) -> str:
 # --------------------------------------------------------------------------- contrasts
 
 
+def contrast_pairs(
+    control: str | Sequence[str] | Sequence[tuple[str, str]], labels: Sequence[str]
+) -> list[tuple[str, str]]:
+    """(condition, control) pairs: against a label or each of a list of labels, every other
+    of ``labels``; or the pairs themselves when ``control`` is a list of pairs."""
+    if isinstance(control, str):
+        control = [control]
+    items = list(control)
+    if items and all(isinstance(c, (tuple, list)) for c in items):
+        return [(str(k), str(c)) for k, c in items]
+    controls = [str(c) for c in items]
+    return [(k, c) for c in controls for k in labels if k not in controls]
+
+
 def hodges_lehmann(a: np.ndarray, b: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
     """The Hodges-Lehmann shift of a over b, median_{i,j}(a_i - b_j), and its ``level``
     confidence interval [D_(k), D_(mn+1-k)] from the exact null distribution of the
@@ -442,24 +466,23 @@ class Contrast:
 
 def contrasts(
     runs: Mapping[str, Path | RunMetrics],
-    control: str | Sequence[str],
+    control: str | Sequence[str] | Sequence[tuple[str, str]],
     first_game: int = BLOCK,
     block: int = BLOCK,
     level: float = 0.95,
 ) -> list[Contrast]:
-    """Every other condition of ``runs`` against each control: AUC over blocks from
-    ``first_game``, mean shift, Hodges-Lehmann shift with its ``level`` interval, one-sided
-    Mann-Whitney (condition > control) and Holm's correction over all (condition, control)
-    pairs (issue 15's protocol)."""
-    controls = [control] if isinstance(control, str) else list(control)
-    for c in controls:
-        if c not in runs:
-            raise StatsError(f"control {c!r} is not one of {sorted(runs)}")
+    """Every other condition of ``runs`` against each control (a label or a list of them),
+    or the (condition, control) pairs given: AUC over blocks from ``first_game``, mean shift,
+    Hodges-Lehmann shift with its ``level`` interval, one-sided Mann-Whitney (condition >
+    control) and Holm's correction over all the pairs (issue 15's protocol)."""
+    pairs = contrast_pairs(control, list(runs))
+    for k in {x for pair in pairs for x in pair}:
+        if k not in runs:
+            raise StatsError(f"condition or control {k!r} is not one of {sorted(runs)}")
     a = {
         k: auc(v if isinstance(v, RunMetrics) else load_metrics(v), block, first_game)
         for k, v in runs.items()
     }
-    pairs = [(k, c) for c in controls for k in runs if k not in controls]
     p = {
         f"{k}\0{c}": float(mannwhitneyu(a[k], a[c], alternative="greater").pvalue) for k, c in pairs
     }
@@ -473,7 +496,9 @@ def contrasts(
     return rows
 
 
-def format_contrasts(rows: list[Contrast], first_game: int = BLOCK, level: float = 0.95) -> str:
+def format_contrasts(
+    rows: list[Contrast], first_game: int = BLOCK, level: float = 0.95, block: int = BLOCK
+) -> str:
     """An aligned text table of :func:`contrasts`."""
     if not rows:
         return ""
@@ -505,7 +530,7 @@ def format_contrasts(rows: list[Contrast], first_game: int = BLOCK, level: float
     ]
     lines.insert(1, "  ".join("-" * w for w in widths))
     lines.append(
-        f"(AUC = mean of the {BLOCK}-game blocks from game {first_game}; one-sided "
+        f"(AUC = mean of the {block}-game blocks from game {first_game}; one-sided "
         f"Mann-Whitney U, condition > control; Holm over {len(rows)} contrasts; HL: "
         "Hodges-Lehmann shift of the AUC, exact interval)"
     )

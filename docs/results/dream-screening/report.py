@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from biodream import stats
-from biodream.config import load_config
+from biodream.figures import run_config
 from biodream.panels import condition_dirs, get_panel
 
 FIRST_GAME = 50
@@ -36,9 +36,9 @@ BASE = "dreaming"
 
 def finished(d: Path) -> bool:
     """Every realization of the condition has all its games (committed data has no DONE)."""
-    if not (d / "config.json").exists() or not stats.run_parts(d):
+    if not d.is_dir() or not stats.run_parts(d):
         return False
-    return stats.load_metrics(d).n_games == load_config(str(d / "config.json")).games
+    return stats.load_metrics(d).n_games == run_config(d).games
 
 
 def contrasts_of(panel: str, root: Path, pairs: dict[str, str]) -> list[stats.Contrast]:

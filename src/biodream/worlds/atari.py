@@ -362,7 +362,7 @@ def default_encoder_dir(arch: str = BOXING_ENCODER_ARCH) -> Path:
 
 
 @functools.lru_cache(maxsize=4)
-def _load_cached(path: str, mtime: float):
+def _load_cached(path: str, mtimes: tuple[float, float]):
     return load_encoder(path)
 
 
@@ -390,10 +390,11 @@ def _boxing_encoder(encoder: str | None, arch: str | None):
     if not p.exists():
         raise WorldError(f"encoder {encoder}: no such file or directory")
     cfg = (p if p.is_dir() else p.parent) / "encoder.json"
-    model, meta = _load_cached(str(p.resolve()), cfg.stat().st_mtime if cfg.exists() else 0.0)
+    weights = cfg.parent / WEIGHTS_FILE
+    mtimes = tuple(f.stat().st_mtime if f.exists() else 0.0 for f in (cfg, weights))
+    model, meta = _load_cached(str(p.resolve()), mtimes)
     if arch is not None and model.arch != arch:
         raise WorldError(f"encoder {encoder}: arch {model.arch!r}, encoder_arch asks {arch!r}")
-    weights = cfg.parent / WEIGHTS_FILE
     source = {
         "encoder": str(cfg.parent.resolve()),
         "encoder_arch": model.arch,
