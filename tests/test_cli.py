@@ -318,6 +318,21 @@ def test_encoder_train_tiny(tmp_path):
     assert conv.returncode == 0, conv.stderr
     meta = json.loads((tmp_path / "conv" / "metrics.json").read_text())
     assert "conv" in json.dumps(meta)
+    # frames of a trained agent's games join the training frames and get their own held-out
+    agent_run = tmp_path / "boxing-run"
+    p = run("train", "--world", "boxing-pixels", "--preset", "debug", "--games", "1",
+            "--set", f"world_options.encoder={out}", "--set", "phases.T=30",
+            "--no-progress", "--out", str(agent_run))  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    mixed = tmp_path / "mixed"
+    p = run("encoder", "train", "--world", "boxing", "--frames", "40", "--epochs", "1",
+            "--agent-run", str(agent_run), "--agent-frames", "20", "--out", str(mixed))  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    meta = json.loads((mixed / "metrics.json").read_text())
+    assert meta["agent_frames"] == [20, 16] and meta["agent_run"] == str(agent_run)
+    assert 0 < meta["held_out_agent"]["ratio"] and "held-out agent frames" in p.stdout
+    bad = run("encoder", "train", "--agent-run", str(tmp_path / "none"), "--out", str(mixed))
+    assert "Traceback" not in bad.stderr and bad.returncode != 0
 
 
 def test_layout_benchmark_smoke():

@@ -517,6 +517,19 @@ def _encoder_parser(sub) -> None:
         "--init", default=None, metavar="DIR", help="start from the weights of a saved encoder"
     )
     et.add_argument(
+        "--agent-run",
+        default=None,
+        metavar="RUN_DIR",
+        help="add frames of this trained run's agent playing real games (the states it reaches)",
+    )
+    et.add_argument(
+        "--agent-frames",
+        type=_positive,
+        default=2000,
+        help="with --agent-run: agent frames for training (and 10%% more, from other games, "
+        "held out)",
+    )
+    et.add_argument(
         "--patience", type=_positive, default=5, help="early stopping: epochs without improvement"
     )
     et.add_argument(
@@ -974,6 +987,17 @@ def cmd_encoder(a: argparse.Namespace) -> int:
 
     _threads(None)
     _check_device(C.resolve(device=a.device))
+    agent = None
+    if a.agent_run is not None:
+        from .watch import agent_frames
+        from .worlds.encoder_training import TEST_SEED_OFFSET
+
+        n_test = max(16, a.agent_frames // 10)
+        agent = {
+            "run": a.agent_run,
+            "train": agent_frames(a.agent_run, a.agent_frames, a.seed),
+            "test": agent_frames(a.agent_run, n_test, a.seed + TEST_SEED_OFFSET),
+        }
     encoder_train_main(
         world=a.world,
         out=a.out,
@@ -987,6 +1011,7 @@ def cmd_encoder(a: argparse.Namespace) -> int:
         batch_size=a.batch_size,
         lr=a.lr,
         init=a.init,
+        agent=agent,
     )
     print(f"encoder saved in {a.out}  (use: --set world_options.encoder={a.out})")
     return 0

@@ -75,6 +75,37 @@ def trained_system(run_dir: Path, cfg: Config, first: int = 0) -> tuple[System, 
     return system, source
 
 
+def agent_frames(run_dir: Path | str, n_frames: int, seed: int) -> np.ndarray:
+    """``n_frames`` gray (n, H, W) uint8 frames of real games played by the trained agent of
+    ``run_dir``'s realization 0 (nothing learns; the games' env seeds come from ``seed``),
+    the agent steps only (no start-up frames): the states a trained agent reaches, for an
+    encoder's training and held-out frames (``biodream encoder train --agent-run``)."""
+    run_dir = Path(run_dir)
+    cfg = read_config(run_dir)
+    one = cfg.model_copy(
+        update={
+            "realizations": 1,
+            "record": [],
+            "seed": seed,
+            "agent": cfg.agent.model_copy(
+                update={"learn_awake": False, "learn_dream": False, "start_learn": 0}
+            ),
+            "model": cfg.model.model_copy(update={"freeze_after": 0}),
+            "phases": cfg.phases.model_copy(update={"n_dreams": 0, "n_fut": 0}),
+        }
+    )
+    system, _ = trained_system(run_dir, one, 0)
+    out: list[np.ndarray] = []
+    game = 0
+    while len(out) < n_frames:
+        rec = Recorder()
+        awake(system, game, rec)
+        for f in rec.steps["frame"][cfg.phases.T_startup :]:
+            out.append(f if f.ndim == 2 else (f @ [0.299, 0.587, 0.114]).round().astype(np.uint8))
+        game += 1
+    return np.stack(out[:n_frames])
+
+
 def watch_dream(
     run_dir: Path, out: Path | None = None, realization: int = 0, frames: int = 6, fps: int = 8
 ) -> list[Path]:

@@ -380,13 +380,18 @@ def encoder_train_main(
     max_repeat: int = 8,
     activation: str = "elu",
     init: str | Path | None = None,
+    agent: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Collect frames of ``world``, train (see the module doc), save to ``out``, report.
 
     What ``biodream encoder train`` runs. ``frames`` training frames (env seed ``seed``),
     ``held_out`` validation and ``held_out`` test frames (default 10 % of ``frames``, at
     least 16; env seeds ``seed + VAL_SEED_OFFSET`` and ``seed + TEST_SEED_OFFSET``),
-    at most ``epochs`` epochs. Prints and returns the held-out metrics (also in
+    at most ``epochs`` epochs. ``agent``: frames of a trained agent's games to add,
+    ``{"run": its run dir, "train": (n, H, W) uint8, "test": (m, H, W) uint8}`` (from
+    :func:`biodream.watch.agent_frames`, held-out games from another env seed): the train
+    frames join the random-policy ones, the test frames get their own held-out metrics
+    (``held_out_agent``). Prints and returns the held-out metrics (also in
     ``out/metrics.json`` and the encoder's metadata). Bad input: a one-line :class:`WorldError`.
     """
     if frames < MIN_FRAMES:
@@ -411,6 +416,8 @@ def encoder_train_main(
         k: collect_frames(game, frames if k == "train" else n_held, s, max_repeat)
         for k, s in seeds.items()
     }
+    if agent is not None:  # the states a trained agent reaches, beside the random policy's
+        data["train"] = np.concatenate([data["train"], agent["train"]])
     t1 = time.perf_counter()
     model_kw: dict[str, Any] = {"code": code, "code_activation": code_activation}
     model_kw.update(
@@ -423,6 +430,9 @@ def encoder_train_main(
     t2 = time.perf_counter()
     metrics = held_out_metrics(model, data["train"], data["test"])
     metrics["val_mse"] = history["val_mse"][history["best_epoch"] - 1]
+    agent_metrics = (
+        held_out_metrics(model, data["train"], agent["test"]) if agent is not None else None
+    )
     recipe = {
         "world": world,
         "game": game,
@@ -432,7 +442,14 @@ def encoder_train_main(
         "held_out_frames": n_held,
         "env_seeds": seeds,
         "seed": seed,
-        "policy": f"uniform random actions, each held 1..{max_repeat} steps",
+        "policy": f"uniform random actions, each held 1..{max_repeat} steps"
+        + (
+            ""
+            if agent is None
+            else f", plus {len(agent['train'])} frames of {agent['run']}'s agent"
+        ),
+        "agent_run": None if agent is None else str(agent["run"]),
+        "agent_frames": None if agent is None else [len(agent["train"]), len(agent["test"])],
         "max_repeat": max_repeat,
         "frameskip": FRAMESKIP,
         "sticky": STICKY,
@@ -455,6 +472,8 @@ def encoder_train_main(
         "collect_s": round(t1 - t0, 2),
         "train_s": round(t2 - t1, 2),
     }
+    if agent_metrics is not None:
+        recipe["held_out_agent"] = agent_metrics
     meta = {
         **recipe,
         "history": history,
@@ -479,6 +498,11 @@ def encoder_train_main(
         f"(target <= 0.3); dead code units {metrics['n_dead']}/{model.code}; "
         f"{'targets met' if ok else 'TARGETS NOT MET'}"
     )
+    if agent is not None and agent_metrics is not None:
+        print(
+            f"held-out agent frames ({len(agent['test'])}): ratio {agent_metrics['ratio']:.3f}, "
+            f"dead code units {agent_metrics['n_dead']}/{model.code}"
+        )
     print(
         f"encoder ({arch}) saved to {path}: {frames} frames, {recipe['epochs_run']} epochs "
         f"(best {history['best_epoch']}), train {t2 - t1:.0f} s; curve.png, "
