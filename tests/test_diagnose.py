@@ -140,6 +140,8 @@ def test_compare_command(run_dir: Path, tmp_path: Path) -> None:
     st = rows(tmp_path / "c" / "stats.csv")
     assert [r["condition"] for r in st] == ["one", "again"]
     assert st[0]["auc_mean"] == st[1]["auc_mean"] and st[0]["realizations"] == "2"
+    p = biodream("compare", f"n_fut=4={run_dir}", f"b={run_dir}")  # "=" in a label
+    assert p.returncode == 0 and "n_fut=4" in p.stdout, p.stderr
     p = biodream(
         "compare", f"one={run_dir}", f"again={run_dir}", "--against", "one", "--from-game", "0",
         "--out", str(tmp_path / "c"),

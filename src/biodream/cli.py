@@ -954,8 +954,12 @@ def cmd_compare(a: argparse.Namespace) -> int:
 
     runs: dict[str, Path] = {}
     for item in a.runs:
-        label, sep, path = item.partition("=")  # paths may hold "=" (sweep points)
-        if not sep or not label or not path:
+        # labels and paths may both hold "=" (n_fut=4, sweep points): the first split whose
+        # right-hand side is a directory, else the first "="
+        cuts = [i for i, ch in enumerate(item) if ch == "="]
+        at = next((i for i in cuts if Path(item[i + 1 :]).is_dir()), cuts[0] if cuts else -1)
+        label, path = (item[:at], item[at + 1 :]) if at >= 0 else ("", "")
+        if not label or not path:
             raise UserError(f"{item!r}: expected LABEL=RUN_DIR, e.g. dreaming=runs/fig2c/dreaming")
         if label in runs:
             raise UserError(f"label {label!r} given twice")
