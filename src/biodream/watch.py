@@ -21,6 +21,7 @@ from .runs import RunError, read_config
 from .training import build_system, load_weights
 from .worlds import make_world
 from .worlds.base import WorldSpec
+from .worlds.encoder_training import to_gray
 
 
 def trained_realization(
@@ -100,8 +101,7 @@ def agent_frames(run_dir: Path | str, n_frames: int, seed: int) -> np.ndarray:
     while len(out) < n_frames:
         rec = Recorder()
         awake(system, game, rec)
-        for f in rec.steps["frame"][cfg.phases.T_startup :]:
-            out.append(f if f.ndim == 2 else (f @ [0.299, 0.587, 0.114]).round().astype(np.uint8))
+        out += [to_gray(f) for f in rec.steps["frame"][cfg.phases.T_startup :]]
         game += 1
     return np.stack(out[:n_frames])
 

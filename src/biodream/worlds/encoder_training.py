@@ -74,6 +74,13 @@ STRIP_FRAMES = 6
 # --------------------------------------------------------------------------- frames
 
 
+def to_gray(frame: np.ndarray) -> np.ndarray:
+    """A frame as gray uint8 (H, W): RGB by luminance (0.299, 0.587, 0.114), gray as is."""
+    if frame.ndim == 2:
+        return frame
+    return (frame.astype(np.float64) @ [0.299, 0.587, 0.114]).round().astype(np.uint8)
+
+
 def collect_frames(
     world: str | World, n_frames: int, seed: int, max_repeat: int = 8, sticky: float = STICKY
 ) -> np.ndarray:
@@ -112,10 +119,7 @@ def collect_frames(
     world.reset()
     for _ in range(n_frames):
         _, _, done = world.step(pick(world.spec.n_actions))
-        f = world.frame()
-        if f.ndim == 3:
-            f = (f.astype(np.float64) @ [0.299, 0.587, 0.114]).round().astype(np.uint8)
-        frames.append(f)
+        frames.append(to_gray(world.frame()))
         if done:
             world.reset()
     return np.stack(frames)
