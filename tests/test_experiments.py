@@ -28,6 +28,7 @@ from biodream.scheduling import condition_tasks
 EXPECTED = {
     "fig1c", "fig1d", "fig2a", "fig2b", "fig2c", "fig2d", "fig2e", "fig3b", "fig3c",
     "fig3d", "pong-pixels", "fig4a", "fig4b", "dream-variants", "dream-readouts", "dream-critic",
+    "dream-confirm",
 }  # fmt: skip
 
 
@@ -35,7 +36,7 @@ def test_every_panel_of_experiments_md_is_declared():
     assert set(PANELS) == EXPECTED
     # `reproduce all` runs the paper's panels, not this project's studies (issue 15)
     assert {n for n, p in PANELS.items() if not p.paper} == {
-        "dream-variants", "dream-readouts", "dream-critic"
+        "dream-variants", "dream-readouts", "dream-critic", "dream-confirm"
     }  # fmt: skip
     here = Path(__file__).resolve().parents
     docs = [p / "shared" / "EXPERIMENTS.md" for p in (here[1], here[2])]
@@ -556,7 +557,7 @@ def test_a_study_panel_writes_its_contrasts(tmp_path):
 
 def test_the_confirmation_panel_is_the_pre_registered_protocol():
     p = panels.confirmation(
-        "reward baseline", ["phases.n_dreams=1", "phases.dream_baseline=0.99"], 1
+        ("reward baseline", ["phases.n_dreams=1", "phases.dream_baseline=0.99"], 1)
     )
     assert p.realizations == 30 and p.games == 2000 and not p.paper
     cfgs = {label: condition_config(p, label) for label in p.conditions}
@@ -565,11 +566,41 @@ def test_the_confirmation_panel_is_the_pre_registered_protocol():
     assert variant.phases.dream_baseline == 0.99 and variant.phases.n_dreams == 1
     assert a.phases.n_dreams == 0 and a.phases.n_fut == 0 and a.phases.replay_updates == 0
     assert b.phases.n_dreams == 0 and b.phases.replay_updates == 1 and not b.agent.dream_adam
-    assert p.extra["control"] == list(p.conditions)[:2] and p.extra["threshold"] == -0.5
+    la, lb, lv = p.conditions
+    assert p.extra["control"] == [(lv, la), (lv, lb)] and p.extra["threshold"] == -0.5
     # dreams on their own Adam state: the replays take it too
-    own = panels.confirmation("4 dreams", ["phases.n_dreams=4", "agent.dream_adam=true"], 4)
+    own = panels.confirmation(("4 dreams", ["phases.n_dreams=4", "agent.dream_adam=true"], 4))
     b4 = condition_config(own, list(own.conditions)[1])
     assert b4.agent.dream_adam and b4.phases.replay_updates == 4
+    with pytest.raises(ValueError, match="no variant"):
+        panels.confirmation()
+
+
+def test_two_confirmed_variants_share_control_a_and_each_has_its_own_control_b():
+    p = panels.confirmation(("x", ["phases.n_dreams=2"], 2), ("y", ["phases.n_dreams=1"], 2))
+    a, bx, x, by, y = p.conditions  # (a) once, then each variant after its own (b)
+    assert by == "(b) 2 equal updates, as y" and bx == "(b) 2 equal updates"
+    assert p.extra["control"] == [(x, a), (x, bx), (y, a), (y, by)]
+    assert condition_config(p, by).phases.replay_updates == 2
+    assert "x and y" in p.title
+
+
+def test_the_registered_confirmation_is_the_selection():
+    """docs/dreams-that-pay.md: the two variants with the largest screening shift (10 short
+    dreams of 5, +0.37; reward baseline, +0.21), each against (a) and its equal updates."""
+    p = panels.get_panel("dream-confirm")
+    cfg = {label: condition_config(p, label) for label in p.conditions}
+    a, b10, v, b1, rb = cfg.values()
+    assert list(p.conditions) == [
+        "(a) no model use", "(b) 10 equal updates", "10 short dreams of 5",
+        "(b) 1 equal update", "reward baseline",
+    ]  # fmt: skip
+    assert v.phases.dream_branch == 10 and v.phases.T_branch == 5 and v.phases.n_dreams == 0
+    assert b10.phases.replay_updates == 10 and b1.phases.replay_updates == 1
+    assert rb.phases.n_dreams == 1 and rb.phases.dream_baseline == 0.99
+    assert a.phases.n_dreams == 0 and a.phases.replay_updates == 0 and a.phases.dream_branch == 0
+    assert all(c.realization_offset == 100 and c.games == 2000 for c in cfg.values())
+    assert not p.paper  # `reproduce all` leaves it out
 
 
 def test_the_readouts_study_pairs_each_arm_with_itself_without_dreaming():
@@ -579,7 +610,7 @@ def test_the_readouts_study_pairs_each_arm_with_itself_without_dreaming():
 
 
 def test_the_confirmation_is_tested_against_both_controls(tmp_path):
-    p = panels.confirmation("reward baseline", ["phases.dream_baseline=0.99"], 1)
+    p = panels.confirmation(("reward baseline", ["phases.dream_baseline=0.99"], 1))
     rng = np.random.default_rng(0)
     for i, (label, d) in enumerate(condition_dirs(p, tmp_path).items()):
         rewards = -1.0 + 0.3 * (i == 2) + 0.1 * rng.standard_normal((30, 100))

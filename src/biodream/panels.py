@@ -161,33 +161,42 @@ CONFIRM_OFFSET = 100
 
 
 def confirmation(
-    variant: str, sets: list[str], updates: int, control: Sequence[str] = (_NO_DREAM,)
+    *variants: tuple[str, Sequence[str], int], control: Sequence[str] = (_NO_DREAM,)
 ) -> Panel:
-    """The pre-registered confirmation of one screened variant (docs/dreams-that-pay.md):
-    realizations 100-129 x 2000 games of the variant against (a) the same learner without
-    dreaming or planning (``control``: it must repeat the learner's own options, e.g. the
-    critic or the population code) and (b) the equal-update control, ``control`` plus
-    ``updates`` extra agent updates per game from the real game's evidence
+    """The pre-registered confirmation of the screened variants (docs/dreams-that-pay.md):
+    realizations 100-129 x 2000 games of each ``(label, sets, updates)`` against (a) the
+    same learner without dreaming or planning (``control``: it must repeat the learner's own
+    options, e.g. the critic or the population code) and (b) its equal-update control,
+    ``control`` plus ``updates`` extra agent updates per game from the real game's evidence
     (``phases.replay_updates``; on the dream Adam state when the variant's dreams have one);
-    contrasts on the AUC from game 50, one-sided, Holm. The controls are listed first."""
+    contrasts on the AUC from game 50, one-sided, Holm over every (variant, control) pair.
+    The controls are listed before their variant, (a) first."""
+    if not variants:
+        raise ValueError("confirmation: no variant to confirm")
     offset = f"realization_offset={CONFIRM_OFFSET}"
-    a, b = "(a) no model use", f"(b) {updates} equal update{'s' if updates > 1 else ''}"
-    own_adam = [s for s in sets if s.startswith("agent.dream_adam=")]
+    a = "(a) no model use"
+    conditions: dict[str, list[str]] = {a: [*control, offset]}
+    pairs: list[tuple[str, str]] = []
+    for variant, sets, updates in variants:
+        b = f"(b) {updates} equal update{'s' if updates > 1 else ''}"
+        if b in conditions:
+            b = f"{b}, as {variant}"
+        own_adam = [s for s in sets if s.startswith("agent.dream_adam=")]
+        conditions[b] = [*control, *own_adam, f"phases.replay_updates={updates}", offset]
+        conditions[variant] = [*sets, offset]
+        pairs += [(variant, a), (variant, b)]
+    names = " and ".join(v for v, _, _ in variants)
     return _curves(
         "dream-confirm",
-        f"Issue 15 confirmation: {variant} vs no model use and equal updates "
+        f"Issue 15 confirmation: {names} vs no model use and equal updates "
         "(Pong RAM, realizations 100-129, 2000 games)",
         "pong-ram",
         "- (pre-registered: pays when the AUC shift >= 0.2, Holm p < 0.05 against (a) and (b))",
-        conditions={
-            a: [*control, offset],
-            b: [*control, *own_adam, f"phases.replay_updates={updates}", offset],
-            variant: [*sets, offset],
-        },
+        conditions=conditions,
         realizations=30,
         plot="study",
         paper=False,
-        extra={"control": [a, b], "first_game": 50, "threshold": -0.5},
+        extra={"control": pairs, "first_game": 50, "threshold": -0.5},
     )
 
 
@@ -327,6 +336,10 @@ PANELS: dict[str, Panel] = {
             "Issue 15 variant 4: actor-critic with imagined advantages vs no model use",
             "- (pre-registered: docs/dreams-that-pay.md)",
             _CRITIC_CONDITIONS,
+        ),
+        confirmation(  # the screening's selection, docs/dreams-that-pay.md
+            ("10 short dreams of 5", _DREAM_VARIANTS["10 short dreams of 5"], 10),
+            ("reward baseline", _DREAM_VARIANTS["reward baseline"], 1),
         ),
         _inspect(
             "fig4b",
