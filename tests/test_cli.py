@@ -314,10 +314,10 @@ def test_encoder_train_tiny(tmp_path):
     assert p.returncode == 0, p.stderr
     assert any(out.glob("*.safetensors")) and any(out.glob("*.json"))
     conv = run("encoder", "train", "--arch", "conv", "--frames", "40", "--epochs", "1",
-               "--patience", "1", "--out", str(tmp_path / "conv"))  # fmt: skip
+               "--patience", "1", "--pool", "2", "--out", str(tmp_path / "conv"))  # fmt: skip
     assert conv.returncode == 0, conv.stderr
     meta = json.loads((tmp_path / "conv" / "metrics.json").read_text())
-    assert "conv" in json.dumps(meta)
+    assert "conv" in json.dumps(meta) and meta["sizes"]["pool"] == 2
     # frames of a trained agent's games join the training frames and get their own held-out
     agent_run = tmp_path / "boxing-run"
     p = run("train", "--world", "boxing-pixels", "--preset", "debug", "--games", "1",
@@ -383,6 +383,8 @@ def test_bench_trend_smoke(tmp_path):
 def test_encoder_train_refuses_bad_training_options():
     assert "must be > 0" in one_line_error(run("encoder", "train", "--lr", "0"))
     assert "must be >= 1" in one_line_error(run("encoder", "train", "--batch-size", "0"))
+    assert "pool" in one_line_error(run("encoder", "train", "--arch", "paper", "--pool", "2"))
+    assert "pool" in one_line_error(run("encoder", "train", "--pool", "3"))
     p = run("encoder", "train", "--help")
     assert "conv (default)" in " ".join(p.stdout.split()) and "--init" in p.stdout
 

@@ -108,3 +108,39 @@ def test_format_2_conv_file_loads_unscaled_with_relu(tmp_path):
         torch.testing.assert_close(loaded(x), old(x), rtol=0, atol=0)
     with pytest.raises(ValueError, match="activation"):
         ConvAutoencoder(SHAPE, 3, (2, 2, 2, 2), activation="tanh")
+
+
+def test_a_pooled_conv_encoder_sees_only_block_means_and_decodes_at_full_size(tmp_path):
+    """pool = 2: the encoder reads the frame averaged over 2 x 2 blocks (so two frames with
+    the same block means get the same code), the decoder still returns a full (H, W) frame,
+    and the pooling factor survives a save and load (files without it load unpooled)."""
+    gen = torch.Generator().manual_seed(0)
+    shape = (30, 20)  # not multiples of 32: padded, then pooled
+    pooled = ConvAutoencoder(shape, 3, (2, 2, 2, 2), gen, pool=2)
+    x = torch.rand(1, 30, 20)
+    # same 2 x 2 block means on the padded 32 x 32 grid (padding: 1 row and 6 columns each side)
+    y = x.clone()
+    y[0, 1, 0], y[0, 2, 0] = x[0, 1, 0] + 0.1, x[0, 2, 0] - 0.1  # rows 2-3 of the grid: a block
+    with torch.no_grad():
+        zx, zy = pooled.encode(x.reshape(1, -1)), pooled.encode(y.reshape(1, -1))
+        torch.testing.assert_close(zx, zy, rtol=0, atol=1e-6)
+        unpooled = ConvAutoencoder(shape, 3, (2, 2, 2, 2), torch.Generator().manual_seed(0))
+        assert (
+            unpooled.encode(x.reshape(1, -1)) - unpooled.encode(y.reshape(1, -1))
+        ).abs().max() > 1e-6
+        assert pooled.decode(zx).shape == (1, 30 * 20)
+    assert pooled.sizes()["pool"] == 2 and unpooled.sizes()["pool"] == 1
+    save_encoder(tmp_path / "p", pooled, {})
+    loaded, _ = load_encoder(tmp_path / "p")
+    assert loaded.pool == 2
+    with torch.no_grad():
+        torch.testing.assert_close(loaded.encode(x.reshape(1, -1)), zx, rtol=0, atol=0)
+    cfg_file = tmp_path / "p" / CONFIG_FILE
+    cfg = json.loads(cfg_file.read_text())
+    save_encoder(tmp_path / "u", unpooled, {})
+    ucfg = json.loads((tmp_path / "u" / CONFIG_FILE).read_text())
+    del ucfg["sizes"]["pool"]  # a file written before the option
+    (tmp_path / "u" / CONFIG_FILE).write_text(json.dumps(ucfg))
+    assert load_encoder(tmp_path / "u")[0].pool == 1 and cfg["sizes"]["pool"] == 2
+    with pytest.raises(ValueError, match="pool"):
+        ConvAutoencoder(shape, 3, (2, 2, 2, 2), pool=3)

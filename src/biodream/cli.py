@@ -511,6 +511,14 @@ def _encoder_parser(sub) -> None:
         help="conv (default): convolutional, 36-d code, standardised input, ELU (held-out MSE "
         "0.30 x the mean frame's); paper: the paper's fully connected 33600-128-64-36-64-128-33600",
     )
+    et.add_argument(
+        "--pool",
+        type=int,
+        choices=[1, 2, 4],
+        default=1,
+        help="conv: the encoder sees the frame averaged over pool x pool pixels (2: a 4x "
+        "cheaper encoder; the decoder stays at full resolution)",
+    )
     et.add_argument("--batch-size", type=_positive, default=64, help="frames per Adam step")
     et.add_argument("--lr", type=_positive_float, default=1e-3, help="Adam learning rate")
     et.add_argument(
@@ -1016,6 +1024,7 @@ def cmd_encoder(a: argparse.Namespace) -> int:
         lr=a.lr,
         init=a.init,
         agent=agent,
+        pool=a.pool,
     )
     print(f"encoder saved in {a.out}  (use: --set world_options.encoder={a.out})")
     return 0

@@ -53,6 +53,7 @@ from biodream.worlds.encoders import (
     ARCHS,
     CODE_ACTIVATIONS,
     CONV_CHANNELS,
+    CONV_POOLS,
     AnyAutoencoder,
     Autoencoder,
     ConvAutoencoder,
@@ -164,6 +165,7 @@ def make_autoencoder(
     code_activation: str = "linear",
     seed: int = 0,
     activation: str = "elu",
+    pool: int = 1,
 ) -> AnyAutoencoder:
     """An untrained autoencoder of ``arch`` (paper or conv), weights drawn from ``seed``."""
     if arch not in ARCHS:
@@ -176,9 +178,12 @@ def make_autoencoder(
     if arch == "paper":
         n_in = shape[0] * shape[1]
         return Autoencoder(n_in, hidden, code, gen, code_activation=code_activation)
+    if pool not in CONV_POOLS:
+        raise WorldError(f"--pool {pool}: one of {', '.join(map(str, CONV_POOLS))}")
     return ConvAutoencoder(
-        shape, code, channels, gen, code_activation=code_activation, activation=activation
-    )
+        shape, code, channels, gen, code_activation=code_activation, activation=activation,
+        pool=pool,
+    )  # fmt: skip
 
 
 @torch.no_grad()
@@ -385,6 +390,7 @@ def encoder_train_main(
     activation: str = "elu",
     init: str | Path | None = None,
     agent: dict[str, Any] | None = None,
+    pool: int = 1,
 ) -> dict[str, Any]:
     """Collect frames of ``world``, train (see the module doc), save to ``out``, report.
 
@@ -406,6 +412,9 @@ def encoder_train_main(
         raise WorldError(
             f"unknown code activation {code_activation!r} (valid: {', '.join(CODE_ACTIVATIONS)})"
         )
+    if pool not in CONV_POOLS or (pool != 1 and arch != "conv"):
+        raise WorldError(f"--pool {pool}: the conv arch's input pooling, one of "
+                         f"{', '.join(map(str, CONV_POOLS))}")  # fmt: skip
     game = game_of(world)
     n_held = int(held_out) if held_out is not None else max(16, round(HELD_OUT_FRACTION * frames))
     if n_held < 1:
@@ -425,7 +434,9 @@ def encoder_train_main(
     t1 = time.perf_counter()
     model_kw: dict[str, Any] = {"code": code, "code_activation": code_activation}
     model_kw.update(
-        {"hidden": hidden} if arch == "paper" else {"channels": channels, "activation": activation}
+        {"hidden": hidden}
+        if arch == "paper"
+        else {"channels": channels, "activation": activation, "pool": pool}
     )
     model, history = train_autoencoder(
         data["train"], data["val"], arch, epochs, batch_size, lr, seed, patience, progress,
@@ -538,6 +549,7 @@ def main(argv: list[str] | None = None) -> int:
         help="conv: the four channel counts, comma-separated",
     )
     p.add_argument("--activation", default="elu", help="conv: elu or relu")
+    p.add_argument("--pool", type=int, default=1, help="conv: input pooling (2: 4x cheaper)")
     p.add_argument("--init", default=None, help="warm start from this encoder's weights")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
     p.add_argument("--device", default="cpu")
@@ -550,7 +562,7 @@ def main(argv: list[str] | None = None) -> int:
             device=a.device, progress=not a.no_progress, code_activation=a.code_activation,
             arch=a.arch, held_out=a.held_out, patience=a.patience, max_repeat=a.max_repeat,
             channels=tuple(int(c) for c in a.channels.split(",")), activation=a.activation,
-            init=a.init,
+            init=a.init, pool=a.pool,
         )  # fmt: skip
     except WorldError as err:
         print(f"error: {err}", file=sys.stderr)

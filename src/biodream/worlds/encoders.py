@@ -97,6 +97,8 @@ ARCHS = ("paper", "conv")
 CONV_ACTIVATIONS = ("elu", "relu")
 CONV_CHANNELS = (8, 16, 32, 32)
 """The conv arch's default channels (four stride-2 convolutions)."""
+CONV_POOLS = (1, 2, 4)
+"""The conv arch's input pooling factors (the encoder sees the frame averaged over p × p)."""
 
 
 def _code_activation(name: str) -> list[nn.Module]:
@@ -199,10 +201,12 @@ class Autoencoder(_Centred):
 class ConvAutoencoder(_Centred):
     """A convolutional autoencoder with the same code size (arch ``conv``).
 
-    The (H, W) frame, zero-padded to multiples of 16, goes through four 4×4 stride-2
-    convolutions (``activation``: ELU, or ReLU as in format-2 files; ``channels``) and one
-    linear layer to the code (``code_activation``); the decoder mirrors it (a linear layer,
-    four 4×4 stride-2 transposed convolutions, the last linear) and crops back to (H, W).
+    The (H, W) frame, zero-padded to multiples of 16 · ``pool``, is averaged over
+    ``pool`` × ``pool`` blocks (``pool`` = 1: not at all; 2: a 4× cheaper encoder), goes
+    through four 4×4 stride-2 convolutions (``activation``: ELU, or ReLU as in format-2
+    files; ``channels``) and one linear layer to the code (``code_activation``); the decoder
+    mirrors it at full resolution (a linear layer to (H/16, W/16) maps, four 4×4 stride-2
+    transposed convolutions, the last linear) and crops back to (H, W).
     Inputs and outputs are flat (…, H·W) vectors, pixels in [0, 1], *standardised*:
     ``encode(x) = encoder((x - input_mean) / input_scale)`` and ``decode(ξ) = input_mean +
     input_scale · decoder(ξ)`` (``output`` is always ``residual``). ``input_scale`` (a
@@ -224,8 +228,11 @@ class ConvAutoencoder(_Centred):
         generator: torch.Generator | None = None,
         code_activation: str = "linear",
         activation: str = "elu",
+        pool: int = 1,
     ):
         super().__init__()
+        if int(pool) not in CONV_POOLS:
+            raise ValueError(f"pool {pool} (valid: {', '.join(map(str, CONV_POOLS))})")
         if len(channels) != 4:
             raise ValueError(f"channels {tuple(channels)}: four are needed")
         if activation not in CONV_ACTIVATIONS:
@@ -233,26 +240,28 @@ class ConvAutoencoder(_Centred):
         self.shape = (int(shape[0]), int(shape[1]))
         self.n_in, self.code = self.shape[0] * self.shape[1], int(code)
         self.channels = c = tuple(int(k) for k in channels)
-        self.code_activation, self.activation = code_activation, activation
+        self.code_activation, self.activation, self.pool = code_activation, activation, int(pool)
         self._init_centring(self.n_in, "residual")
         self.register_buffer("input_scale", torch.ones(()))
         A = {"elu": nn.ELU, "relu": nn.ReLU}[activation]
-        H, W = (16 * math.ceil(s / 16) for s in self.shape)
+        H, W = (16 * self.pool * math.ceil(s / (16 * self.pool)) for s in self.shape)
         top, left = (H - self.shape[0]) // 2, (W - self.shape[1]) // 2
         self._crop = (top, left)
         pad = (left, W - self.shape[1] - left, top, H - self.shape[0] - top)
-        h, w = H // 16, W // 16
+        h, w = H // 16, W // 16  # the decoder's first maps
+        he, we = h // self.pool, w // self.pool  # the encoder's last
+        pooling = [nn.AvgPool2d(self.pool)] if self.pool > 1 else []
         seed = None if generator is None else int(torch.randint(2**62, (1,), generator=generator))
         with torch.random.fork_rng(devices=[]):
             if seed is not None:
                 torch.manual_seed(seed)
             self.encoder = nn.Sequential(
-                nn.Unflatten(-1, (1, *self.shape)), nn.ZeroPad2d(pad),
+                nn.Unflatten(-1, (1, *self.shape)), nn.ZeroPad2d(pad), *pooling,
                 nn.Conv2d(1, c[0], 4, 2, 1), A(),
                 nn.Conv2d(c[0], c[1], 4, 2, 1), A(),
                 nn.Conv2d(c[1], c[2], 4, 2, 1), A(),
                 nn.Conv2d(c[2], c[3], 4, 2, 1), A(),
-                nn.Flatten(-3), nn.Linear(c[3] * h * w, self.code),
+                nn.Flatten(-3), nn.Linear(c[3] * he * we, self.code),
                 *_code_activation(code_activation),
             )  # fmt: skip
             self.decoder = nn.Sequential(
@@ -285,6 +294,7 @@ class ConvAutoencoder(_Centred):
             "code": self.code,
             "code_activation": self.code_activation,
             "output": self.output,
+            "pool": self.pool,
         }
 
 
@@ -317,6 +327,7 @@ def build_autoencoder(
             generator,
             code_activation=sizes.get("code_activation", "linear"),
             activation=sizes.get("activation", "relu"),
+            pool=int(sizes.get("pool", 1)),
         )
     raise ValueError(f"arch {arch!r} (valid: {', '.join(ARCHS)})")
 
