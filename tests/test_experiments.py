@@ -603,6 +603,18 @@ def test_the_registered_confirmation_is_the_selection():
     assert not p.paper  # `reproduce all` leaves it out
 
 
+def test_fig2d_with_a_variant_learns_only_in_the_variants_dreams():
+    p = panels.dream_only("10 short dreams of 5", panels._DREAM_VARIANTS["10 short dreams of 5"])
+    base, variant = (condition_config(p, label) for label in p.conditions)
+    assert not base.agent.learn_awake and base.phases.n_dreams == 1  # the fig2d condition
+    assert (
+        condition_config(panels.get_panel("fig2d"), next(iter(PANELS["fig2d"].conditions))) == base
+    )
+    assert not variant.agent.learn_awake and variant.phases.dream_branch == 10
+    assert variant.phases.n_dreams == 0 and p.realizations == 10 and p.games == 2000
+    assert p.extra["control"] == "dreaming, no awake policy gradient" and not p.paper
+
+
 def test_the_readouts_study_pairs_each_arm_with_itself_without_dreaming():
     pairs = panels.get_panel("dream-readouts").extra["control"]
     assert ("fixed W, dreaming", "fixed W, no dreaming") in pairs

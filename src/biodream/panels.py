@@ -200,6 +200,26 @@ def confirmation(
     )
 
 
+def dream_only(variant: str, sets: Sequence[str]) -> Panel:
+    """Fig 2D with a confirmed variant (docs/dreams-that-pay.md, after the confirmation): the
+    policy gradient only in dreams (awake, only the model learns), the variant's dreams
+    against the paper's one dream; 10 realizations x 2000 games. Registered once a variant
+    pays (name ``fig2d-variant``)."""
+    return _curves(
+        "fig2d-variant",
+        f"Fig 2D with {variant}: policy gradient only during dreams",
+        "pong-ram",
+        "- (the paper: the agent still learns to win)",
+        conditions={
+            "dreaming, no awake policy gradient": _DREAM_ONLY_PG,
+            f"{variant}, no awake policy gradient": [*sets, "agent.learn_awake=false"],
+        },
+        plot="curves",
+        paper=False,
+        extra={"control": "dreaming, no awake policy gradient", "first_game": 50},
+    )
+
+
 PANELS: dict[str, Panel] = {
     p.name: p
     for p in [
