@@ -1,0 +1,86 @@
+"""Issue 15's confirmation report, written before any confirmation result was read.
+
+    python docs/results/dream-confirm/report.py [ROOT]   # > report.txt
+
+ROOT (default docs/results/dream-confirm) holds the condition folders of `biodream reproduce
+dream-confirm` (metrics.csv, config.json). The analysis is the one pre-registered in
+docs/dreams-that-pay.md:
+
+- primary endpoint: each realization's AUC over the 50-game blocks from game 50 to 2000;
+  each variant against (a) no model use and against its own (b) equal-update control,
+  one-sided Mann-Whitney (variant > control), Holm over the four (variant, control) pairs,
+  Hodges-Lehmann shift with its exact 95 % interval;
+- a variant **pays** when, against both (a) and (b), its AUC shift is >= 0.2 and its Holm p
+  is < 0.05. "Shift" is read here as the difference of the mean AUCs, as in the screening's
+  selection rule; the Hodges-Lehmann shift is printed beside it, and the verdict also says
+  whether it is >= 0.2 too;
+- secondary endpoints per condition: the games until a realization's block mean first
+  reaches -0.5 (median over realizations; "never" counts as the longest), how many reach it,
+  and the final reward (mean of the last 250 games, mean ± s.e.m. over realizations).
+
+The report refuses a verdict until all five conditions hold 30 realizations × 2000 games.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from biodream import stats
+from biodream.figures import run_config
+from biodream.panels import condition_dirs, get_panel
+
+FIRST_GAME = 50
+PAYS_SHIFT = 0.2
+PAYS_P = 0.05
+THRESHOLD = -0.5
+GAMES_PER_INTERACTION = 1 / 100  # 100 agent steps per Pong game (SPEC: T = 100)
+
+
+def main(root: Path) -> int:
+    panel = get_panel("dream-confirm")
+    dirs = condition_dirs(panel, root)
+    unfinished = []
+    for label, d in dirs.items():
+        ok = d.is_dir() and bool(stats.run_parts(d))
+        if ok:
+            m = stats.load_metrics(d)
+            ok = (m.n_games, m.n_realizations) == (panel.games, panel.realizations)
+            ok = ok and run_config(d).games == panel.games
+        if not ok:
+            unfinished.append(label)
+    if unfinished:
+        print(f"not finished: {', '.join(unfinished)}: no verdict yet")
+        return 1
+    pairs = panel.extra["control"]
+    rows = stats.contrasts(dirs, pairs, FIRST_GAME)
+    print(stats.format_contrasts(rows, FIRST_GAME))
+    print()
+    for variant in dict.fromkeys(k for k, _ in pairs):
+        mine = [r for r in rows if r.condition == variant]
+        pays = all(r.shift_mean >= PAYS_SHIFT and r.p_holm < PAYS_P for r in mine)
+        hl = all(r.hl_shift >= PAYS_SHIFT for r in mine)
+        why = "; ".join(
+            f"vs {r.control}: shift {r.shift_mean:+.3f} (HL {r.hl_shift:+.3f}), "
+            f"Holm p {r.p_holm:.3g}"
+            for r in mine
+        )
+        print(f"{variant}: {'PAYS' if pays else 'does not pay'} ({why})"
+              f"{'; the HL shifts are >= 0.2 too' if pays and hl else ''}")  # fmt: skip
+    print(
+        f"\nsecondary endpoints (block mean >= {THRESHOLD}; final: last {stats.FINAL_GAMES} games)"
+    )
+    for label, d in dirs.items():
+        s = stats.condition_stats(label, stats.load_metrics(d), THRESHOLD)
+        games = s.crossing_median * GAMES_PER_INTERACTION
+        when = "never (median)" if games != games else f"{games:.0f} games (median)"
+        print(
+            f"  {label:24s} reaches {THRESHOLD}: {s.reached:2d}/{s.realizations}, {when:20s}"
+            f" final {s.final_mean:+.3f} ± {s.final_sem:.3f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    here = Path(__file__).resolve().parent
+    sys.exit(main(Path(sys.argv[1]) if len(sys.argv) > 1 else here))

@@ -1,0 +1,50 @@
+"""The confirmation's report script (docs/results/dream-confirm/report.py), written before its
+results: no verdict from unfinished runs, and the pre-registered rule (shift >= 0.2 and Holm
+p < 0.05 against both controls) on synthetic runs where the answer is known."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+from synthetic import write_done
+
+from biodream.panels import condition_config, condition_dirs, get_panel
+
+SCRIPT = Path(__file__).resolve().parents[1] / "docs" / "results" / "dream-confirm" / "report.py"
+
+
+def _report():
+    spec = importlib.util.spec_from_file_location("confirm_report", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _write(root: Path, lift: dict[str, float], games: int = 2000) -> None:
+    p = get_panel("dream-confirm")
+    rng = np.random.default_rng(0)
+    for label, d in condition_dirs(p, root).items():
+        rewards = -1.0 + lift.get(label, 0.0) + 0.05 * rng.standard_normal((30, games))
+        write_done(d, condition_config(p, label, games=games), rewards)
+
+
+def test_no_verdict_before_every_condition_has_finished(tmp_path, capsys):
+    _write(tmp_path, {}, games=100)  # 100 of the 2000 games
+    assert _report().main(tmp_path) == 1
+    assert "no verdict yet" in capsys.readouterr().out
+
+
+def test_the_verdict_follows_the_pre_registered_rule(tmp_path, capsys):
+    # the branched dreams 0.5 above (a) and (b); the reward baseline 0.5 above (a) but only
+    # 0.1 above its (b): it must not pay
+    _write(
+        tmp_path,
+        {"10 short dreams of 5": 0.5, "(b) 1 equal update": 0.4, "reward baseline": 0.5},
+    )
+    assert _report().main(tmp_path) == 0
+    out = capsys.readouterr().out
+    assert "10 short dreams of 5: PAYS" in out and "HL shifts are >= 0.2 too" in out
+    assert "reward baseline: does not pay" in out
+    assert "Holm over 4 contrasts" in out and "reaches -0.5" in out
