@@ -597,6 +597,9 @@ def test_the_registered_confirmation_is_the_selection():
     ]  # fmt: skip
     assert v.phases.dream_branch == 10 and v.phases.T_branch == 5 and v.phases.n_dreams == 0
     assert b10.phases.replay_updates == 10 and b1.phases.replay_updates == 1
+    # each (b) is (a) plus its replays and nothing of its variant
+    for b, n in ((b10, 10), (b1, 1)):
+        assert scheduling.config_differences(a, b) == [f"phases.replay_updates: 0 -> {n}"]
     assert rb.phases.n_dreams == 1 and rb.phases.dream_baseline == 0.99
     assert a.phases.n_dreams == 0 and a.phases.replay_updates == 0 and a.phases.dream_branch == 0
     assert all(c.realization_offset == 100 and c.games == 2000 for c in cfg.values())

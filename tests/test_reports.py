@@ -27,13 +27,29 @@ def _write(root: Path, lift: dict[str, float], games: int = 2000) -> None:
     rng = np.random.default_rng(0)
     for label, d in condition_dirs(p, root).items():
         rewards = -1.0 + lift.get(label, 0.0) + 0.05 * rng.standard_normal((30, games))
-        write_done(d, condition_config(p, label, games=games), rewards)
+        write_done(d, condition_config(p, label), rewards)  # the panel's config, 2000 games
 
 
 def test_no_verdict_before_every_condition_has_finished(tmp_path, capsys):
-    _write(tmp_path, {}, games=100)  # 100 of the 2000 games
+    _write(tmp_path, {}, games=100)  # metrics of 100 of the config's 2000 games
     assert _report().main(tmp_path) == 1
     assert "no verdict yet" in capsys.readouterr().out
+
+
+def test_no_verdict_from_runs_of_another_config_or_without_metrics(tmp_path, capsys):
+    _write(tmp_path, {})
+    p = get_panel("dream-confirm")
+    label, d = next(iter(condition_dirs(p, tmp_path).items()))
+    screened = condition_config(p, label).model_copy(update={"realization_offset": 0})
+    write_done(d, screened, np.full((30, 2000), -1.0))  # the screening seeds, not 100-129
+    assert _report().main(tmp_path) == 1
+    out = capsys.readouterr().out
+    assert "not the pre-registered config" in out and "realization_offset" in out
+    (d / "metrics.csv").unlink()  # a run that has only just started
+    write_done(d, condition_config(p, label), np.full((30, 2000), -1.0))
+    (d / "metrics.csv").unlink()
+    assert _report().main(tmp_path) == 1
+    assert f"not finished: {label}" in capsys.readouterr().out
 
 
 def test_the_verdict_follows_the_pre_registered_rule(tmp_path, capsys):

@@ -18,7 +18,8 @@ docs/dreams-that-pay.md:
   reaches -0.5 (median over realizations; "never" counts as the longest), how many reach it,
   and the final reward (mean of the last 250 games, mean ± s.e.m. over realizations).
 
-The report refuses a verdict until all five conditions hold 30 realizations × 2000 games.
+The report refuses a verdict until all five conditions hold 30 realizations × 2000 games, each
+with the panel's own config (realizations 100-129, the condition's options).
 """
 
 from __future__ import annotations
@@ -27,30 +28,40 @@ import sys
 from pathlib import Path
 
 from biodream import stats
-from biodream.figures import run_config
-from biodream.panels import condition_dirs, get_panel
+from biodream.figures import FigureError, run_config
+from biodream.panels import condition_config, condition_dirs, get_panel
+from biodream.scheduling import config_differences
+from biodream.stats import StatsError
 
 FIRST_GAME = 50
 PAYS_SHIFT = 0.2
 PAYS_P = 0.05
 THRESHOLD = -0.5
+IGNORED = ("device", "checkpoint_every", "record")
+"""Config fields that do not change what a run computes."""
 GAMES_PER_INTERACTION = 1 / 100  # 100 agent steps per Pong game (SPEC: T = 100)
 
 
 def main(root: Path) -> int:
     panel = get_panel("dream-confirm")
     dirs = condition_dirs(panel, root)
-    unfinished = []
+    unfinished, foreign = [], []
     for label, d in dirs.items():
-        ok = d.is_dir() and bool(stats.run_parts(d))
-        if ok:
+        try:
             m = stats.load_metrics(d)
-            ok = (m.n_games, m.n_realizations) == (panel.games, panel.realizations)
-            ok = ok and run_config(d).games == panel.games
-        if not ok:
+            differs = config_differences(run_config(d), condition_config(panel, label), IGNORED)
+        except (StatsError, FigureError, OSError, ValueError):
+            unfinished.append(label)  # not started, or no metrics yet
+            continue
+        if differs:
+            foreign.append(f"{label} ({'; '.join(differs[:3])})")
+        elif (m.n_games, m.n_realizations) != (panel.games, panel.realizations):
             unfinished.append(label)
+    if foreign:
+        print(f"not the pre-registered config: {', '.join(foreign)}: no verdict")
     if unfinished:
         print(f"not finished: {', '.join(unfinished)}: no verdict yet")
+    if foreign or unfinished:
         return 1
     pairs = panel.extra["control"]
     rows = stats.contrasts(dirs, pairs, FIRST_GAME)

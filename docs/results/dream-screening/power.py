@@ -3,7 +3,8 @@ its results were read. A normal model of the per-realization AUC with the screen
 spreads (s.d. = s.e.m. x sqrt(10), docs/results/dream-variants/contrasts.txt and
 dream-screening/explore-replay-10): the probability that the one-sided Mann-Whitney p falls
 below 0.0125 (Holm's first step over 4 pairs) and below 0.05 (its last), for a true shift
-of the AUC. The screening ran 1000 games and the confirmation runs 2000, so the spreads may
+of the AUC, alone and together with an observed mean shift >= 0.2 (the rest of the "pays"
+rule). The screening ran 1000 games and the confirmation runs 2000, so the spreads may
 differ; the 10 replays' spread comes from a bimodal sample (4 wins, 2 collapses), which a
 normal model only roughly describes.
 
@@ -25,24 +26,36 @@ PAIRS = [
     ("10 short dreams of 5", "10 replays (exploratory, for (b) 10 equal updates)"),
 ]
 N, DRAWS = 30, 4000
+PAYS_SHIFT = 0.2
 
 
-def power(shift: float, sa: float, sb: float, alpha: float, rng) -> float:
-    hits = 0
+def power(shift: float, sa: float, sb: float, alpha: float, rng) -> tuple[float, float]:
+    """P(p < alpha), and P(p < alpha and the observed mean shift >= 0.2): the second is
+    the pre-registered "pays" against one control."""
+    hits = pays = 0
     for _ in range(DRAWS):
         a, b = rng.normal(shift, sa, N), rng.normal(0.0, sb, N)
-        hits += mannwhitneyu(a, b, alternative="greater").pvalue < alpha
-    return hits / DRAWS
+        low = mannwhitneyu(a, b, alternative="greater").pvalue < alpha
+        hits += low
+        pays += low and a.mean() - b.mean() >= PAYS_SHIFT
+    return hits / DRAWS, pays / DRAWS
 
 
 def main() -> None:
     rng = np.random.default_rng(0)
-    print(f"{N} vs {N} realizations, {DRAWS} normal draws per cell; P(p < 0.0125) / P(p < 0.05)")
+    print(
+        f"{N} vs {N} realizations, {DRAWS} normal draws per cell; P(p < 0.0125) / P(p < 0.05);"
+        f" in brackets the same with the observed mean shift >= {PAYS_SHIFT} as well"
+    )
     for a, b in PAIRS:
         print(f"{a} (s.d. {SD[a]:.2f}) vs {b} (s.d. {SD[b]:.2f})")
         for shift in (0.2, 0.3, 0.5):
-            lo, hi = (power(shift, SD[a], SD[b], al, rng) for al in (0.0125, 0.05))
-            print(f"  true shift {shift:.1f}: {lo:.2f} / {hi:.2f}")
+            (lo, lo_pays), (hi, hi_pays) = (
+                power(shift, SD[a], SD[b], al, rng) for al in (0.0125, 0.05)
+            )
+            print(
+                f"  true shift {shift:.1f}: {lo:.2f} / {hi:.2f}   [{lo_pays:.2f} / {hi_pays:.2f}]"
+            )
 
 
 if __name__ == "__main__":

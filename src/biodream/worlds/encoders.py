@@ -206,7 +206,10 @@ class ConvAutoencoder(_Centred):
     through four 4×4 stride-2 convolutions (``activation``: ELU, or ReLU as in format-2
     files; ``channels``) and one linear layer to the code (``code_activation``); the decoder
     mirrors it at full resolution (a linear layer to (H/16, W/16) maps, four 4×4 stride-2
-    transposed convolutions, the last linear) and crops back to (H, W).
+    transposed convolutions, the last linear) and crops back to (H, W). (The padding to
+    multiples of 16 · ``pool`` also sizes the decoder: on 210 × 160 Boxing frames pool 1 and
+    2 pad to 224 × 160, pool 4 to 256 × 192. Code older than the option reads a pooled
+    file's weights as the wrong size and refuses it.)
     Inputs and outputs are flat (…, H·W) vectors, pixels in [0, 1], *standardised*:
     ``encode(x) = encoder((x - input_mean) / input_scale)`` and ``decode(ξ) = input_mean +
     input_scale · decoder(ξ)`` (``output`` is always ``residual``). ``input_scale`` (a
