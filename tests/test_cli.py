@@ -407,3 +407,46 @@ def test_speed_benchmarks_smoke(tmp_path):
     d = tmp_path / "run"
     assert run("train", *TINY, "--games", "2", "--out", str(d)).returncode == 0
     assert "columns with m = v = 0" in script("dormant_adam.py", str(d))
+
+
+def test_reproduce_status_shows_each_condition_and_trains_nothing(tmp_path):
+    """`reproduce --status` as a user runs it during a long pool: a finished condition, one
+    being written (its lock held), one stopped with a checkpoint and a pace, one not started."""
+    import fcntl
+
+    import numpy as np
+    import torch
+    from safetensors.torch import save_file
+    from synthetic import write_done
+
+    from biodream.panels import condition_config, condition_dirs, get_panel
+
+    panel = get_panel("fig3d")  # five conditions
+    dirs = list(condition_dirs(panel, tmp_path).items())
+    (l0, d0), (l1, d1), (l2, d2) = dirs[:3]
+    write_done(d0, condition_config(panel, l0, games=100), np.zeros((10, 100)))
+    for label, d in ((l1, d1), (l2, d2)):  # 100 of 2000 games, 2 s per game lately
+        d.mkdir(parents=True)
+        (d / "config.json").write_text(condition_config(panel, label).to_json())
+        (d / "checkpoint").mkdir()
+        save_file({"none": torch.zeros(1)}, str(d / "checkpoint" / "state.safetensors"),
+                  {"games_done": "100"})  # fmt: skip
+        (d / "timing.json").write_text(
+            json.dumps({"seconds": 300.0, "blocks": [[0, 50, 50.0], [50, 50, 100.0]]})
+        )
+    fd = os.open(d1 / ".lock", os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a training process holds it
+    before = sorted(q.relative_to(tmp_path) for q in tmp_path.rglob("*"))
+    try:
+        p = run("reproduce", "fig3d", "--out", str(tmp_path), "--status")
+    finally:
+        os.close(fd)
+    assert p.returncode == 0, p.stderr
+    rows = {line[2:].split("  ")[0]: line for line in p.stdout.splitlines()[2:-1]}
+    assert "done" in rows[l0] and "100/100" in rows[l0]
+    # 1.5 s per game over the last blocks: 1900 games left = 0.8 h each
+    assert "running" in rows[l1] and "100/2000" in rows[l1] and rows[l1].endswith("0.8 h")
+    assert "stopped" in rows[l2] and "0.1 h" in rows[l2] and rows[l2].endswith("0.8 h")
+    assert "not started" in rows[dirs[3][0]] and rows[dirs[3][0]].endswith("?")
+    assert "left: 1.6 h of one core" in p.stdout and "2 run(s) not started" in p.stdout
+    assert sorted(q.relative_to(tmp_path) for q in tmp_path.rglob("*")) == before  # no training

@@ -376,6 +376,12 @@ def _reproduce_parser(sub) -> None:
         "panels' and their conditions' order as given (the studies list their controls first, "
         "so pairs finish together when a pool must stop before the end)",
     )
+    r.add_argument(
+        "--status",
+        action="store_true",
+        help="train nothing: show how far each condition is in --out (done, running, stopped, "
+        "games, hours trained, an estimate of the hours left at its recent pace)",
+    )
     add_backend_options(r)
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_tensorboard_option(r)
@@ -798,6 +804,12 @@ def cmd_reproduce(a: argparse.Namespace) -> int:
         outs = [Path(a.out) if a.out else Path("runs") / panels[0].name]
     else:
         outs = [Path(a.out or "runs") / p.name for p in panels]
+    if a.status:
+        from .experiments import format_status, panel_status
+
+        for p, out in zip(panels, outs, strict=True):
+            print(format_status(p, out, panel_status(p, out)))
+        return 0
     t0 = time.time()
     run_panels(
         list(zip(panels, outs, strict=True)),

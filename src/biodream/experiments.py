@@ -7,6 +7,7 @@ already done, see :mod:`biodream.scheduling`), then draws the figure and writes
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -15,6 +16,7 @@ from typing import Any
 from biodream import figures, stats
 from biodream.config import Config
 from biodream.panels import ExperimentError, Panel, condition_config, condition_dirs, get_panel
+from biodream.runs import RunError, being_written, checkpoint_games, read_config, run_finished
 from biodream.scheduling import (
     copy_run,
     execute_tasks,
@@ -113,6 +115,80 @@ def run_panels(
     for panel, out in panels:
         redraw(panel, out)
     return [Path(out) for _, out in panels]
+
+
+RECENT_BLOCKS = 4
+"""Time-left estimates use the seconds per game of a run's last blocks in ``timing.json``."""
+
+
+def panel_status(panel: Panel, out: Path) -> list[dict[str, Any]]:
+    """How far each run of ``panel`` under ``out`` is, without touching it: per condition
+    directory (or each of its ``part<k>/`` runs) its state (done, running, stopped, not
+    started), games done of its config's, its training seconds so far and the seconds left
+    at the pace of its last blocks (``timing.json``; None when unknown)."""
+    rows = []
+    for label, cond in condition_dirs(panel, Path(out)).items():
+        runs = [cond] if (cond / "config.json").exists() else sorted(cond.glob("part*/"))
+        runs = [d for d in runs if (d / "config.json").exists()]
+        if not runs:
+            rows.append(
+                {"condition": label, "run": cond, "state": "not started", "games": 0,
+                 "of": panel.games, "seconds": 0.0, "left": None}
+            )  # fmt: skip
+            continue
+        for d in runs:
+            try:
+                total = read_config(d).games
+            except RunError:
+                rows.append({"condition": label, "run": d, "state": "unreadable", "games": 0,
+                             "of": panel.games, "seconds": 0.0, "left": None})  # fmt: skip
+                continue
+            done = max(checkpoint_games(d), 0)
+            try:
+                timing = json.loads((d / "timing.json").read_text())
+                blocks = [(int(b[1]), float(b[2])) for b in timing.get("blocks", [])]
+                seconds = float(timing.get("seconds", 0.0))
+            except (OSError, ValueError, TypeError, IndexError, AttributeError):
+                blocks, seconds = [], 0.0
+            recent = [b for b in blocks if b[0] > 0][-RECENT_BLOCKS:]
+            pace = sum(t for _, t in recent) / sum(n for n, _ in recent) if recent else None
+            state = (
+                "done" if run_finished(d)
+                else "running" if being_written(d)
+                else "stopped"
+            )  # fmt: skip
+            rows.append({
+                "condition": label + (f" ({d.name})" if d != cond else ""), "run": d,
+                "state": state, "games": total if state == "done" else done, "of": total,
+                "seconds": seconds,
+                "left": 0.0 if state == "done" else None if pace is None else pace * (total - done),
+            })  # fmt: skip
+    return rows
+
+
+def format_status(panel: Panel, out: Path, rows: list[dict[str, Any]]) -> str:
+    """The table ``biodream reproduce --status`` prints (hours of one core per run)."""
+
+    def h(s: float | None) -> str:
+        return "?" if s is None else f"{s / 3600:.1f} h"
+
+    w = max(len(r["condition"]) for r in rows)
+    head = f"  {'condition':{w}s}  {'state':11s}  {'games':>11s}  {'trained':>8s}  left"
+    lines = [f"{panel.name} ({out})", head]
+    for r in rows:
+        games = f"{r['games']}/{r['of']}"
+        lines.append(
+            f"  {r['condition']:{w}s}  {r['state']:11s}  {games:>11s}  "
+            f"{h(r['seconds']):>8s}  {h(r['left'])}"
+        )
+    left = [r["left"] for r in rows if r["state"] != "done"]
+    if left:
+        unknown = sum(x is None for x in left)
+        lines.append(
+            f"  left: {h(sum(x for x in left if x is not None))} of one core at the recent pace"
+            + (f", and {unknown} run(s) not started or without timing" if unknown else "")
+        )
+    return "\n".join(lines)
 
 
 def reproduce(name: str, out: Path | None = None, **kwargs: Any) -> Path:

@@ -285,3 +285,19 @@ def _fmt(x) -> str:
             return ""
         return repr(x)
     return str(x)
+
+
+def being_written(path: Path) -> bool:
+    """Whether a process holds ``path/.lock`` now (a run in progress); a look, never a hold
+    that could block a writer: a shared lock is tried and given back at once."""
+    lock = Path(path) / LOCK
+    if not lock.is_file():
+        return False
+    fd = os.open(lock, os.O_RDONLY | os.O_NOFOLLOW)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)  # closing gives a held lock back
+    return False
