@@ -335,7 +335,9 @@ PANELS: dict[str, Panel] = {
             },
             plot="curves",
             # the caption: "as a function of number of planning steps": the two ends of Fig
-            # 3D's n_fut = 1, 2, 4, 8
+            # 3D's n_fut = 1, 2, 4, 8. Contrasts against no dreaming, pre-registered in
+            # docs/results/fig4a/PROTOCOL.md
+            extra={"control": "no dreaming", "first_game": 50},
         ),
         _study(
             "dream-variants",
