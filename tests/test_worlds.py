@@ -423,6 +423,49 @@ def test_boxing_pixels_world(tiny_encoder):
     _same(a, _run(w2, actions))
 
 
+@pytest.fixture
+def one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.mark.parametrize("pool", [1, 2])
+def test_conv_encoder_codes_a_frame_alike_alone_or_among_others(one_thread, pool):
+    """encode_rows: each frame's code bitwise equal to its code alone (the batched linear
+    layer would differ: its max |Δ| is asserted > 0, so the check can fail), at pool 1 on
+    the batched path and at pool 2 on the per-frame fallback."""
+    model = ConvAutoencoder(pool=pool, generator=torch.Generator().manual_seed(0)).eval()
+    assert model._batchable == (pool == 1)
+    x = torch.rand(5, 210 * 160, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        alone = torch.cat([model.encode(x[i : i + 1]) for i in range(5)])
+        assert torch.equal(model.encode_rows(x), alone)
+        assert torch.equal(model.encode_rows(x[2:3]), alone[2:3])
+        if pool == 1:
+            assert (model.encode(x) - alone).abs().max() > 0
+
+
+def test_boxing_worlds_stepped_together_match_each_alone(one_thread, tmp_path):
+    """step_many (one encoder call for the frames of 3 Boxing worlds) gives each world the
+    ξ, rewards and ends it has when stepped alone, and its episode flags."""
+    model = ConvAutoencoder(generator=torch.Generator().manual_seed(0))
+    enc = save_encoder(tmp_path / "conv", model, {"code_min": [-1.0] * 36, "code_max": [1.0] * 36})
+    actions = np.random.default_rng(0).integers(0, 18, (40, 3))
+    together = [make_world("boxing-pixels", s, encoder=str(enc)) for s in range(3)]
+    alone = [make_world("boxing-pixels", s, encoder=str(enc)) for s in range(3)]
+    assert together[0]._encoder.model is together[1]._encoder.model  # one shared encoder
+    for w, v in zip(together, alone, strict=True):
+        np.testing.assert_array_equal(w.reset(), v.reset())
+    for a in actions:
+        both = type(together[0]).step_many(together, a)
+        for (x, r, d), v, ab in zip(both, alone, a, strict=True):
+            y, s, e = v.step(int(ab))
+            np.testing.assert_array_equal(x, y)
+            assert (r, d) == (s, e)
+
+
 # --------------------------------------------------------------------------- gym
 
 

@@ -24,6 +24,7 @@ import torch
 from .config import resolve
 from .oracle import replay_game
 from .training import build_system, play_game, train
+from .worlds.base import step_all
 
 CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 """Cores this process may use (the estimate assumes one training process per core)."""
@@ -91,8 +92,7 @@ def split(
         for w in system.worlds:
             w.reset()
         for _ in range(T):
-            for w in system.worlds:
-                w.step(int(rng.integers(K)))
+            step_all(system.worlds, rng.integers(K, size=len(system.worlds)).tolist())
 
     xi = system.tensor(np.stack([w.reset() for w in system.worlds]))
     xi_in = system.xi_in(xi)

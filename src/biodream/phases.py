@@ -14,7 +14,7 @@ from .inputs import InputCode, n_inputs
 from .networks import Agent, ModelStep, Transition, WorldModel
 from .plasticity import PolicyEvidence, reward_baseline
 from .recording import NullRecorder
-from .worlds.base import IN_PLAY, World, WorldSpec
+from .worlds.base import IN_PLAY, World, WorldSpec, step_all
 
 # Stream purposes: every random draw is keyed (seed, realization, game, purpose, k).
 INIT, WORLD, AWAKE, DREAM, PLAN, BRANCH = 0, 1, 2, 3, 4, 5
@@ -220,13 +220,12 @@ class System:
         live = torch.as_tensor(live_np, device=self.device)
         a = torch.where(live, a, torch.zeros_like(a))
         a_np = a.cpu().numpy()
-        nxt, r_np = np.empty((self.B, self.spec.dim)), np.zeros(self.B)
-        for b, w in enumerate(self.worlds):
-            if alive[b]:
-                nxt[b], r_np[b], done = w.step(int(a_np[b]))
-                alive[b] = not done
-            else:
-                nxt[b] = xi[b].cpu().numpy()
+        nxt, r_np = xi.cpu().numpy().astype(np.float64), np.zeros(self.B)
+        run = np.flatnonzero(live_np)
+        for b, (x, r, done) in zip(
+            run, step_all([self.worlds[b] for b in run], a_np[run].tolist()), strict=True
+        ):
+            nxt[b], r_np[b], alive[b] = x, r, not done
         self.xi_min = torch.minimum(self.xi_min, torch.where(live[:, None], xi, self.xi_min))
         self.xi_max = torch.maximum(self.xi_max, torch.where(live[:, None], xi, self.xi_max))
         learn, frozen = live.clone(), self.cfg.model.freeze_after
@@ -470,13 +469,15 @@ def _real_start(system: System, u_ms, rec: NullRecorder) -> tuple[torch.Tensor, 
     n, B, D = system.cfg.phases.T_warmup, system.B, system.spec.dim
     states = np.empty((n + 1, B, D))
     env_steps = np.zeros(B)
-    for b, w in enumerate(system.worlds):
-        x, done = w.reset(), False
-        for t in range(n + 1):
-            if not done:  # an episode that ends in the warm-up keeps its last state
-                x, _, done = w.step(0)
-                env_steps[b] += 1
-            states[t, b] = x
+    x = np.stack([w.reset() for w in system.worlds])
+    running = np.ones(B, bool)
+    for t in range(n + 1):
+        run = np.flatnonzero(running)  # an episode that ends in the warm-up keeps its state
+        ws = [system.worlds[b] for b in run]
+        for b, (xb, _, done) in zip(run, step_all(ws, [0] * run.size), strict=True):
+            x[b], running[b] = xb, not done
+        env_steps[run] += 1
+        states[t] = x
     noop = torch.zeros(B, dtype=torch.long, device=system.device)
     zero = torch.zeros(B, dtype=system.dtype, device=system.device)
     for t in range(n):

@@ -19,6 +19,7 @@ import hashlib
 import json
 import os
 from abc import abstractmethod
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -122,14 +123,37 @@ class AtariWorld(World):
         return self._xi.copy()
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool]:
+        return self.step_many([self], [action])[0]
+
+    @classmethod
+    def step_many(
+        cls, worlds: Sequence[World], actions: Sequence[int]
+    ) -> list[tuple[np.ndarray, float, bool]]:
+        """Each emulator steps in turn, then ξ of all that moved is read in one go
+        (:meth:`_observe_many`); the same numbers as ``w.step(a)`` world by world."""
+        ws = [w for w in worlds if isinstance(w, AtariWorld)]
+        if len(ws) != len(worlds):
+            return super().step_many(worlds, actions)
+        rewards = [w._advance(int(a)) for w, a in zip(ws, actions, strict=True)]
+        moved = [w for w, r in zip(ws, rewards, strict=True) if r is not None]
+        for w, xi in zip(moved, cls._observe_many(moved), strict=True):
+            w._xi = xi
+        return [(w._xi.copy(), r or 0.0, w._done) for w, r in zip(ws, rewards, strict=True)]
+
+    def _advance(self, action: int) -> float | None:
+        """The emulator's step for agent action ``action``: its reward, None once over."""
         if not 0 <= action < len(self._ale_actions):
             raise ValueError(f"action {action} outside 0..{len(self._ale_actions) - 1}")
         if self._done:
-            return self._xi.copy(), 0.0, True
+            return None
         reward = self._act(self._ale_actions[action])
         self._done = bool(self._ale.game_over())
-        self._xi = self._observe()
-        return self._xi.copy(), reward, self._done
+        return reward
+
+    @classmethod
+    def _observe_many(cls, worlds: Sequence[AtariWorld]) -> list[np.ndarray]:
+        """ξ of each world (default: ``_observe`` one by one)."""
+        return [w._observe() for w in worlds]
 
     def frame(self) -> np.ndarray:
         """The real screen, RGB (210, 160, 3) uint8."""
@@ -450,8 +474,23 @@ class BoxingPixels(AtariWorld):
         super().__init__(seed, spec, sticky, frameskip)
 
     def _observe(self) -> np.ndarray:
+        return self._encoder.encode(self._screen())
+
+    def _screen(self) -> np.ndarray:
+        """The gray frame / 255, (N_PIXELS,) float64: the encoder's input."""
         self._ale.getScreenGrayscale(self._gray)
-        return self._encoder.encode(self._gray.ravel() / 255.0)
+        return self._gray.ravel() / 255.0
+
+    @classmethod
+    def _observe_many(cls, worlds: Sequence[AtariWorld]) -> list[np.ndarray]:
+        """One encoder call for the frames of the worlds that share an encoder (a frame's
+        code is the same alone as among others: ``AutoencoderEncoder.encode``)."""
+        boxes = [w for w in worlds if isinstance(w, BoxingPixels)]
+        if len(worlds) < 2 or len(boxes) != len(worlds):
+            return super()._observe_many(worlds)
+        if any(w._encoder.model is not boxes[0]._encoder.model for w in boxes):
+            return super()._observe_many(worlds)
+        return list(boxes[0]._encoder.encode(np.stack([w._screen() for w in boxes])))
 
     def sources(self) -> dict[str, Any]:
         """The encoder's folder, architecture and the SHA-256 of its weights file."""

@@ -10,6 +10,7 @@ xi_scale`` (about [0, 1]).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,6 +57,14 @@ class WorldSpec:
         return len(self.xi_names)
 
 
+def step_all(
+    worlds: Sequence[World], actions: Sequence[int]
+) -> list[tuple[np.ndarray, float, bool]]:
+    """``w.step(a)`` for each world and action, through the worlds' ``step_many`` (the
+    realizations of a batch share a world class)."""
+    return type(worlds[0]).step_many(worlds, actions) if len(worlds) else []
+
+
 IN_PLAY = {
     "pong-ram": lambda xi: (xi[..., 3] > 8) & (xi[..., 0] > 8) & (xi[..., 0] < 200),
 }
@@ -76,6 +85,14 @@ class World(ABC):
     @abstractmethod
     def step(self, action: int) -> tuple[np.ndarray, float, bool]:
         """Apply agent action ``action`` (0..K-1); returns (ξ_next, reward, episode_over)."""
+
+    @classmethod
+    def step_many(
+        cls, worlds: Sequence[World], actions: Sequence[int]
+    ) -> list[tuple[np.ndarray, float, bool]]:
+        """``w.step(a)`` for each world and action, with the same numbers; a world class
+        may do parts of it for all worlds at once (``AtariWorld``: one encoder call)."""
+        return [w.step(int(a)) for w, a in zip(worlds, actions, strict=True)]
 
     @abstractmethod
     def frame(self) -> np.ndarray:

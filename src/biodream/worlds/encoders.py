@@ -142,6 +142,15 @@ class _Centred(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.decode(self.encode(x))
 
+    def encode_rows(self, x: torch.Tensor) -> torch.Tensor:
+        """``encode`` of the frames x (n, n_in), each with the numbers it has alone (n = 1).
+
+        On CPU a linear layer takes a matrix-vector kernel for one row and a matrix-matrix
+        kernel for more, which round differently; so here each row is encoded alone."""
+        if x.shape[0] <= 1:
+            return self.encode(x)
+        return torch.cat([self.encode(x[i : i + 1]) for i in range(x.shape[0])])
+
 
 class Autoencoder(_Centred):
     """The paper's fully connected autoencoder n_in-h1-h2-code-h2-h1-n_in (arch ``paper``).
@@ -254,6 +263,12 @@ class ConvAutoencoder(_Centred):
         h, w = H // 16, W // 16  # the decoder's first maps
         he, we = h // self.pool, w // self.pool  # the encoder's last
         pooling = [nn.AvgPool2d(self.pool)] if self.pool > 1 else []
+        # each image's feature maps fill whole SIMD vectors: elementwise ops then round an
+        # image's entries alike whatever the batch (see encode_rows)
+        self._batchable = all(
+            (c[k] * (H // self.pool >> (k + 1)) * (W // self.pool >> (k + 1))) % 64 == 0
+            for k in range(4)
+        )
         seed = None if generator is None else int(torch.randint(2**62, (1,), generator=generator))
         with torch.random.fork_rng(devices=[]):
             if seed is not None:
@@ -279,6 +294,25 @@ class ConvAutoencoder(_Centred):
         lead = x.shape[:-1]
         z = self.encoder(((x - self.input_mean) / self.input_scale).reshape(-1, self.n_in))
         return z.reshape(*lead, self.code)
+
+    def encode_rows(self, x: torch.Tensor) -> torch.Tensor:
+        """``encode`` of the frames x (n, n_in), each with the numbers it has alone, about 2×
+        cheaper per frame than one call per frame at n = 10 (on one CPU thread).
+
+        With one thread the convolutions and their activations compute each image alike
+        whatever n is (checked in tests/test_worlds.py), so they run on the whole batch;
+        the last linear layer (and the code activation) runs per frame, because one row takes
+        a matrix-vector kernel that rounds differently from the batched one. With more
+        threads the work split depends on n, and each frame is encoded alone (also when an
+        image's feature maps are not whole multiples of 64 entries, where vectorised loops
+        would leave a remainder at a place that depends on n)."""
+        if x.shape[0] <= 1 or torch.get_num_threads() != 1 or not self._batchable:
+            return super().encode_rows(x)
+        layers = list(self.encoder.children())
+        last = max(i for i, m in enumerate(layers) if isinstance(m, nn.Linear))
+        convs, head = nn.Sequential(*layers[:last]), nn.Sequential(*layers[last:])
+        h = convs(((x - self.input_mean) / self.input_scale).reshape(-1, self.n_in))
+        return torch.cat([head(h[i : i + 1]) for i in range(h.shape[0])])
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
         lead = z.shape[:-1]
@@ -351,7 +385,9 @@ class AutoencoderEncoder(Encoder):
         return out.reshape(*a.shape[:-1], out.shape[-1])
 
     def encode(self, x: np.ndarray) -> np.ndarray:
-        return self._apply(self.model.encode, x)
+        """ξ (…, code) of the frames x (…, n_in); a frame's ξ is the same alone as among others
+        (:meth:`ConvAutoencoder.encode_rows`), so worlds may encode their frames together."""
+        return self._apply(self.model.encode_rows, x)
 
     def decode(self, xi: np.ndarray) -> np.ndarray:
         return self._apply(self.model.decode, xi)
