@@ -241,6 +241,13 @@ def test_dream_command_writes_strip_and_gif(tmp_path):
         assert (out / "dream" / name).stat().st_size > 100
     line = one_line_error(run("dream", str(tmp_path / "nothing")))
     assert "no such run directory" in line
+    strip = out / "dream" / "dream_strip.png"
+    strip.unlink()
+    p = run("dream", str(out), "--frames", "3", "--from-step", "1")  # Fig 4B's consecutive
+    assert p.returncode == 0, p.stderr
+    assert strip.stat().st_size > 100
+    line = one_line_error(run("dream", str(out), "--frames", "3", "--from-step", "999"))
+    assert "--from-step 999" in line
 
 
 def test_reproduce_list_and_figure(tmp_path):

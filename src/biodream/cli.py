@@ -455,6 +455,14 @@ def _dream_parser(sub) -> None:
     d.add_argument("run_dir", help="a run directory of `biodream train`")
     d.add_argument("--realization", type=_nonneg, default=0, help="which realization")
     d.add_argument("--frames", type=_positive, default=6, help="frames in the PNG strip")
+    d.add_argument(
+        "--from-step",
+        type=_nonneg,
+        default=None,
+        metavar="T",
+        help="the strip shows consecutive steps T, T+1, ... of both rows (Fig 4B: --frames 3); "
+        "default: frames spread over the whole dream",
+    )
     d.add_argument("--out", default=None, help="output folder (default RUN_DIR/dream)")
 
 
@@ -924,7 +932,8 @@ def cmd_dream(a: argparse.Namespace) -> int:
     _threads(None)
     if not Path(a.run_dir).is_dir():
         raise UserError(f"{a.run_dir}: no such run directory")
-    for p in watch_dream(Path(a.run_dir), Path(a.out) if a.out else None, a.realization, a.frames):
+    out = Path(a.out) if a.out else None
+    for p in watch_dream(Path(a.run_dir), out, a.realization, a.frames, from_step=a.from_step):
         print(p)
     return 0
 

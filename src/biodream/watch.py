@@ -107,9 +107,15 @@ def agent_frames(run_dir: Path | str, n_frames: int, seed: int) -> np.ndarray:
 
 
 def watch_dream(
-    run_dir: Path, out: Path | None = None, realization: int = 0, frames: int = 6, fps: int = 8
+    run_dir: Path,
+    out: Path | None = None,
+    realization: int = 0,
+    frames: int = 6,
+    fps: int = 8,
+    from_step: int | None = None,
 ) -> list[Path]:
-    """Write ``dream_strip.png`` and ``dream.gif`` (real | dreamed) for one realization."""
+    """Write ``dream_strip.png`` and ``dream.gif`` (real | dreamed) for one realization; the
+    strip's ``frames`` are spread over the dream, or consecutive from step ``from_step``."""
     run_dir = Path(run_dir)
     cfg = read_config(run_dir)
     if not 0 <= realization - cfg.realization_offset < cfg.realizations:
@@ -147,7 +153,7 @@ def watch_dream(
     out = Path(out) if out else run_dir / "dream"
     out.mkdir(parents=True, exist_ok=True)
     paths = [
-        _strip(real_frames, dream_frames, frames, out / "dream_strip.png", source),
+        _strip(real_frames, dream_frames, frames, out / "dream_strip.png", source, from_step),
         _gif(real_frames, dream_frames, out / "dream.gif", fps),
     ]
     np.savez_compressed(
@@ -166,14 +172,20 @@ def _rgb(frame: np.ndarray) -> np.ndarray:
     return np.repeat(f[..., None], 3, -1) if f.ndim == 2 else f[..., :3]
 
 
-def _strip(real, dreamed, n, path: Path, source: str) -> Path:
+def _strip(real, dreamed, n, path: Path, source: str, from_step: int | None = None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = max(1, min(n, len(real), len(dreamed)))
-    idx = np.linspace(0, min(len(real), len(dreamed)) - 1, n).astype(int)
+    steps = min(len(real), len(dreamed))
+    n = max(1, min(n, steps))
+    if from_step is None:
+        idx = np.linspace(0, steps - 1, n).astype(int)
+    elif from_step + n > steps:
+        raise RunError(f"--from-step {from_step}: the strip needs steps up to {steps - n}")
+    else:
+        idx = np.arange(from_step, from_step + n)
     fig, axes = plt.subplots(2, n, figsize=(1.8 * n, 4.6), squeeze=False, layout="constrained")
     for i, t in enumerate(idx):
         for row, frames, name in ((0, real, "real"), (1, dreamed, "dream")):
