@@ -282,6 +282,8 @@ class ConvAutoencoder(_Centred):
                 nn.Flatten(-3), nn.Linear(c[3] * he * we, self.code),
                 *_code_activation(code_activation),
             )  # fmt: skip
+            # encode_rows: the layers from here (the last linear and the code activation)
+            self._head = max(i for i, m in enumerate(self.encoder) if isinstance(m, nn.Linear))
             self.decoder = nn.Sequential(
                 nn.Linear(self.code, c[3] * h * w), A(), nn.Unflatten(-1, (c[3], h, w)),
                 nn.ConvTranspose2d(c[3], c[2], 4, 2, 1), A(),
@@ -309,10 +311,16 @@ class ConvAutoencoder(_Centred):
         if x.shape[0] <= 1 or torch.get_num_threads() != 1 or not self._batchable:
             return super().encode_rows(x)
         layers = list(self.encoder.children())
-        last = max(i for i, m in enumerate(layers) if isinstance(m, nn.Linear))
-        convs, head = nn.Sequential(*layers[:last]), nn.Sequential(*layers[last:])
-        h = convs(((x - self.input_mean) / self.input_scale).reshape(-1, self.n_in))
-        return torch.cat([head(h[i : i + 1]) for i in range(h.shape[0])])
+        h = ((x - self.input_mean) / self.input_scale).reshape(-1, self.n_in)
+        for m in layers[: self._head]:
+            h = m(h)
+        rows = []
+        for i in range(h.shape[0]):
+            z = h[i : i + 1]
+            for m in layers[self._head :]:
+                z = m(z)
+            rows.append(z)
+        return torch.cat(rows)
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
         lead = z.shape[:-1]
