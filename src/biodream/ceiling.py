@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from .config import Config
-from .phases import ACTION, BRANCH, XI0, System, _masked, _shifted, _u
+from .phases import System, _u, branch_start
 from .plasticity import reward_baseline
 from .worlds.base import step_all
 
@@ -72,37 +72,11 @@ def rollout(
     and with the emulator ``xi_true`` (its ξ after the step) and ``r_true``; and ``start``
     (the agent step j of each realization)."""
     cfg, ph = system.cfg, system.cfg.phases
-    agent, model = system.agent, system.model
-    if system.game_inputs is None:
-        raise RuntimeError("branch: the game's inputs were not kept (phases.dream_branch = 0?)")
     emu = uses_emulator(cfg)
     if emu and system.game_states is None:
         raise RuntimeError("ceiling branch: the game's emulator states were not kept")
-    xs, acts, n_agent = system.game_inputs
-    rows = torch.arange(system.B, device=system.device)
-    u = system.streams.uniform((), game, BRANCH, k, XI0)
-    j = np.minimum((u * n_agent).astype(np.int64), np.maximum(n_agent - 1, 0).astype(np.int64))
-    L = torch.as_tensor(ph.T_startup + j, device=system.device)  # real steps replayed
-    L = L.clamp(max=xs.shape[0] - 1)
-    n = int(L.max())
-    shift = n - L
-    steps = n + ph.T_branch
-    u_as, u_ms = (_shifted(x, shift) for x in system.spike_uniforms(steps, game, BRANCH, k))
-    u_act = system.tensor(
-        system.streams.uniform((ph.T_branch,), game, BRANCH, k, ACTION)
-    ).T.contiguous()
-    agent.reset()
-    model.reset()
-    for i in range(n):  # the warm-up of phases.branch: the game's real inputs before j
-        t = i - shift
-        idx = t.clamp(min=0)
-        xi_in = system.xi_in(xs[idx, rows])
-        old = agent.state
-        agent.step(xi_in, _u(u_as, i))
-        _masked(agent, old, t >= ph.T_startup)
-        old = model.state
-        model.predict(acts[idx, rows], xi_in, _u(u_ms, i))
-        _masked(model, old, t >= 0)
+    st = branch_start(system, game, k)  # the branched dream's start and warm-up
+    j, L = st.j, st.L
     ev = system.evidence(ph.T_branch) if cfg.agent.learn_dream else None
 
     saved, r_star = None, None
@@ -114,15 +88,15 @@ def rollout(
             w.restore_state(states[min(int(j[b]), len(states) - 1)][b])
         r_star = r_star_before(rewards, L, cfg.model.r_trace)
     try:
-        ret, sim = _steps(system, xs[L, rows], ev, u_act, u_as, u_ms, n, r_star, trace)
+        ret, sim = _steps(system, st.xi, ev, st.u_act, st.u_as, st.u_ms, st.t0, r_star, trace)
     finally:
         if saved is not None:
-            for w, st in zip(system.worlds, saved, strict=True):
-                w.restore_state(st)
+            for w, state in zip(system.worlds, saved, strict=True):
+                w.restore_state(state)
     if trace is not None:
         trace["start"] = j
     if ev is not None:
-        agent.update(*ev.total(), mask=system.dream_mask(), dream=True)
+        system.agent.update(*ev.total(), mask=system.dream_mask(), dream=True)
     return ret.cpu().numpy(), sim
 
 

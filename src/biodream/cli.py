@@ -891,7 +891,7 @@ def cmd_reproduce(a: argparse.Namespace) -> int:
         None if a.no_reuse else outs[0].parent,
         realizations=a.realizations,
         games=a.games,
-        preset=C.DEFAULT_PRESET if a.preset is None else a.preset,
+        preset=a.preset,  # None: each panel's own preset, else the default
         extra_overrides=extra,
         jobs=_jobs(a),
         device=a.device or "cpu",

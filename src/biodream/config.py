@@ -58,6 +58,25 @@ class NeuronConfig(_Strict):
         None, ge=0, description="std of the recurrent weights W at init (None: 1/sqrt(N))"
     )
     lr_W: float = Field(0.001, ge=0, description="Adam learning rate of the recurrent W")
+    substeps: int = Field(
+        1,
+        ge=1,
+        le=1000,
+        description="LIF steps of Δt per env step, on the held input (issue 26 §2: the DYNAP-SE "
+        "chip's read window); with K > 1 the readout s̄ is filtered once per env step from the "
+        "window's spike count n, s̄ ← d_ro s̄ + (1 - d_ro) n (τ_ro then counts env steps), and "
+        "v, ŝ, e are the last substep's",
+    )
+    in_conn: Literal["gaussian", "sparse_pos"] = Field(
+        "gaussian",
+        description="the fixed input weights W_in: gaussian (dense, N(0, σ_in²), SPEC §2) or "
+        "sparse_pos (issue 26 §2, the DYNAP-SE follow-up's): each neuron has in_contacts "
+        "contacts split into parts of 1..in_max_mult, each part on a distinct source drawn "
+        "uniformly among ξ's inputs, W_in = in_w × multiplicity (positive, fixed)",
+    )
+    in_contacts: int = Field(8, ge=1, le=1000, description="sparse_pos: contacts per neuron")
+    in_max_mult: int = Field(4, ge=1, le=1000, description="sparse_pos: most contacts per source")
+    in_w: float = Field(1.0, gt=0, description="sparse_pos: weight of one contact")
 
 
 class AdamConfig(_Strict):
@@ -72,6 +91,15 @@ class AdamConfig(_Strict):
     eps: float = Field(
         1e-5, gt=0, description="Adam ε, added to the root of the second moment in the denominator"
     )
+    drop: float = Field(
+        1.0,
+        gt=0,
+        le=1,
+        description="lr × drop each time an optimizer's own step count reaches a multiple of "
+        "drop_every: step t uses lr·drop^⌊(t-1)/drop_every⌋ (the DYNAP-SE follow-up: 0.99; the "
+        "authors' code has it commented out, SPEC §6b; 1: no decay)",
+    )
+    drop_every: int = Field(10_000, ge=1, description="steps between two lr drops")
 
 
 class InputConfig(_Strict):
@@ -86,6 +114,27 @@ class InputConfig(_Strict):
     width: float | None = Field(
         None, gt=0, description="population code: tuning width σ in ξ_in units (None: 1/(units-1))"
     )
+    centre_lo: float = Field(0.0, description="population code: the first unit's centre c_0")
+    centre_hi: float = Field(1.0, description="population code: the last unit's centre c_P-1")
+    gain: float = Field(1.0, gt=0, description="population code: a unit's peak value")
+    quantum: float | None = Field(
+        None,
+        gt=0,
+        description="population code: x ← q⌊x/q⌋ (the DYNAP-SE follow-up's spike generators "
+        "fire ⌊x/33⌋ spikes per 1/33 s); None: no quantization",
+    )
+    shared_W_in: bool = Field(
+        False,
+        description="one draw of both modules' input weights W_in for all realizations of a "
+        "condition (keyed by the seed alone; the DYNAP-SE follow-up's one chip configuration "
+        "per condition); false: one draw per realization",
+    )
+
+    @model_validator(mode="after")
+    def _centres(self) -> InputConfig:
+        if self.centre_hi <= self.centre_lo:
+            raise ValueError("inputs.centre_hi must be above inputs.centre_lo")
+        return self
 
 
 class AgentConfig(NeuronConfig):
@@ -96,6 +145,9 @@ class AgentConfig(NeuronConfig):
     alpha_rout: float = Field(0.001, ge=0, description="extra plain step α_rout·G_out on R^π")
     R_pi_std: float = Field(0.1, ge=0, description="std of R^π at init")
     c_y: float = Field(5.0, description="policy gain: y = c_y R^π s̄")
+    logit_max: float | None = Field(
+        None, description="y ← min(y, logit_max) before the softmax (the DYNAP-SE follow-up: 50)"
+    )
     lam: float = Field(0.998, ge=0, le=1, description="decay λ of the policy-gradient trace F")
     start_learn: int = Field(50, ge=0, description="games before the agent starts learning")
     update_every_episode: bool = Field(
@@ -185,6 +237,14 @@ class PhaseConfig(_Strict):
         description="NOOP env steps from a real game's reset to its first ξ, seen by neither "
         "network (None: the world's own: 0, Pong from pixels 1); the authors' code reads ξ "
         "after one (SPEC §6b.3); a world that needs more keeps its own",
+    )
+    dream_noops: int = Field(
+        0,
+        ge=0,
+        le=1000,
+        description="dream_init=real: NOOP env steps after the dream's reset that no network "
+        "sees, before its T_warmup + 1 (the DYNAP-SE follow-up: reset + 18 NOOPs, no network "
+        "stepped, is dream_noops=17 with T_warmup=0); counted in dream_env_steps",
     )
     n_dreams: int = Field(1, ge=0, description="dreams after each game (0: no dreaming)")
     T_dream: int = Field(50, ge=1, description="agent steps per dream")
@@ -280,7 +340,7 @@ class Config(_Strict):
     realizations: int = Field(
         1, ge=1, le=4096, description="B: independent realizations, run as a batch"
     )
-    realization_offset: int = Field(0, ge=0, description="index of the first realization")
+    realization_offset: int = Field(0, ge=0, le=2**31, description="index of the first realization")
     games: int = Field(2000, ge=0, description="awake games per realization")
     seed: int = Field(0, ge=0, description="root seed; streams derive from (seed, r, game)")
     device: str = Field("cpu", description="torch device: cpu, cuda, cuda:1, ...")
@@ -312,6 +372,11 @@ class Config(_Strict):
             raise ValueError(f"unknown device {self.device!r} (valid: cpu, cuda, cuda:N)")
         if self.agent.critic and not self.agent_fast:
             raise ValueError("agent.critic needs agent_fast=true (δ_t needs V_{t+1})")
+        if self.phases.dream_noops and self.phases.dream_init != "real":
+            raise ValueError("phases.dream_noops needs phases.dream_init=real")
+        for name, c in (("agent", self.agent), ("model", self.model)):
+            if c.substeps > 1 and c.stochastic:
+                raise ValueError(f"{name}.substeps > 1 needs {name}.stochastic=false")
         return self
 
     def to_json(self) -> str:
@@ -352,6 +417,78 @@ _PAPER: dict[str, Any] = {
 }
 """The paper's printed column of SPEC §8 (values it leaves out are the authors' code)."""
 
+_CHIP_NEURON: dict[str, Any] = {
+    "N": 510,
+    "w_std": 0.0,
+    "lr_W": 0.0,
+    "in_conn": "sparse_pos",
+    "in_contacts": 8,
+    "in_max_mult": 4,
+    "substeps": 18,
+    "tau_m": 10.0,
+    "tau_ro": 2.0,
+}
+_DYNAPSE: dict[str, Any] = {
+    "agent": {
+        **_CHIP_NEURON,
+        "in_w": 0.1,
+        "c_y": 5.0,
+        "logit_max": 50.0,
+        "lam": 0.998,
+        "lr_R_pi": 0.004,
+        "alpha_rout": 0.0,
+        "R_pi_std": 0.1,
+        "start_learn": 51,
+        "update_every_episode": True,
+        "dream_adam": False,
+    },
+    "model": {
+        **_CHIP_NEURON,
+        "in_w": 0.1,
+        "c_a": 0.0,
+        "lr_R_xi": 0.002,
+        "lr_R_r": 0.0004,
+        "r_trace": 0.5,
+        "delta_clip": 30.0,
+    },
+    "adam": {"drop": 0.99, "drop_every": 10_000},
+    "inputs": {
+        "code": "population",
+        "units": 10,
+        "width": 20 / 255,
+        "centre_lo": -10 / 255,
+        "centre_hi": 229.4 / 255,
+        "gain": 139.6,
+        "quantum": 33.0,
+        "shared_W_in": True,
+    },
+    "phases": {
+        "T": 100,
+        "T_startup": 0,
+        "reset_noops": 18,
+        "n_dreams": 1,
+        "T_dream": 50,
+        "dream_init": "real",
+        "T_warmup": 0,
+        "dream_noops": 17,
+        "dream_reset_traces": True,
+        "dream_clip": False,
+    },
+}
+"""The DYNAP-SE follow-up's protocol (Blakowski et al. 2024; docs/anchors/dynapse-protocol.md,
+issue 26 §2), off-chip: no recurrence, only the readouts R^π, R^ξ, R^r learn; 40 place cells
+(10 per RAM variable, its centres and width on raw bytes, peak 139.6) quantized to its
+generators' 33 Hz levels; fixed sparse positive input weights (8 contacts in parts of 1-4),
+one draw per condition; 18 LIF steps per env step with the readout on the window's spike
+counts (τ_ro = 2 env steps); an action-blind model; logits clipped at 50; the policy's Adam
+at 0.004, no α_rout step, every optimizer's lr × 0.99 per 10,000 of its steps; an update
+after every game from game 0 on and after every dream, evidence from the 52nd game; games
+and dreams from a reset + 18 NOOPs that no network sees; one 50-step dream per game,
+traces reset, no clip. NOT reproduced: the chip's analog neuron and synapse dynamics (a LIF
+stand-in, τ_m 10 ms, h -8, w_res 100, in_w calibrated for a few spikes per window), its
+device mismatch and noise, its generators' regular spike trains (held analog input
+instead), the dreaming agent's longer count window, and its connectivity draws."""
+
 _DEBUG: dict[str, Any] = {
     "games": 4,
     "agent": {"N": 32, "start_learn": 1},
@@ -360,7 +497,12 @@ _DEBUG: dict[str, Any] = {
 }
 """Tiny networks and games for smoke tests."""
 
-PRESETS: dict[str, dict[str, Any]] = {"authors": _AUTHORS, "paper": _PAPER, "debug": _DEBUG}
+PRESETS: dict[str, dict[str, Any]] = {
+    "authors": _AUTHORS,
+    "paper": _PAPER,
+    "dynapse": _DYNAPSE,
+    "debug": _DEBUG,
+}
 DEFAULT_PRESET = "authors"
 
 

@@ -55,7 +55,7 @@ def run_panels(
     shared_root: Path | None,
     realizations: int | None = None,
     games: int | None = None,
-    preset: str = "authors",
+    preset: str | None = None,
     extra_overrides: Sequence[str] = (),
     jobs: int = 1,
     device: str = "cpu",

@@ -21,11 +21,19 @@ from .neurons import (
     bmm,
     lif_init,
     lif_step,
+    lif_window,
     pseudo_derivative,
     readout,
     recurrent_input,
 )
-from .optimizers import BatchedAdam, ModelAdam, ModelFactors, compiled_model_adam
+from .optimizers import (
+    BatchedAdam,
+    ModelAdam,
+    ModelFactors,
+    ReadoutAdam,
+    compiled_model_adam,
+    compiled_readout_adam,
+)
 from .plasticity import PolicyEvidence, model_gradients, model_post, model_targets, policy_factors
 
 # ----------------------------------------------------------------------------- helpers
@@ -39,6 +47,31 @@ def init_normal(
     if zero_diag:
         idx = np.arange(shape[-1])
         out[:, idx, idx] = 0.0
+    return out
+
+
+def sparse_positive(
+    rngs: Sequence[np.random.Generator], N: int, n_in: int, first: int, c: NeuronConfig
+) -> np.ndarray:
+    """(B, N, n_in) fixed positive sparse input weights (``in_conn=sparse_pos``, the DYNAP-SE
+    follow-up's): per neuron, ``in_contacts`` contacts split into parts m ~ U{1..min(in_max_mult,
+    left)}, each part on a distinct source drawn uniformly among inputs ``first..n_in-1``;
+    W_in[i, j] = in_w · m_j (0 elsewhere)."""
+    out = np.zeros((len(rngs), N, n_in))
+    n_src = n_in - first
+    for b, g in enumerate(rngs):
+        for i in range(N):
+            parts, left = [], c.in_contacts
+            while left > 0:
+                m = int(g.integers(1, min(c.in_max_mult, left) + 1))
+                parts.append(m)
+                left -= m
+            if len(parts) > n_src:
+                raise ValueError(
+                    f"in_conn=sparse_pos: {len(parts)} sources for one neuron, only {n_src} inputs"
+                )
+            src = first + g.choice(n_src, size=len(parts), replace=False)
+            out[b, i, src] = c.in_w * np.asarray(parts, dtype=np.float64)
     return out
 
 
@@ -80,7 +113,7 @@ class ModelStep(NamedTuple):
 class SpikingModule:
     """Weights, state and dynamics of one recurrent LIF module (B realizations)."""
 
-    opt: BatchedAdam | ModelAdam  # set by the subclass
+    opt: BatchedAdam | ModelAdam | ReadoutAdam  # set by the subclass
 
     def __init__(
         self,
@@ -89,7 +122,12 @@ class SpikingModule:
         rngs: Sequence[np.random.Generator],
         device: torch.device,
         dtype: torch.dtype,
+        in_rngs: Sequence[np.random.Generator] | None = None,
+        in_first: int = 0,
     ):
+        """``in_rngs``: the generators of W_in (``inputs.shared_W_in``: one draw for all
+        realizations; default ``rngs``); ``in_first``: the first input a sparse W_in may
+        contact (the model's action inputs come first and get none)."""
         self.c = c
         self.B, self.N = len(rngs), c.N
         self.device, self.dtype = device, dtype
@@ -97,7 +135,14 @@ class SpikingModule:
         w_std = c.w_std if c.w_std is not None else 1.0 / np.sqrt(c.N)
         keep_diag = not getattr(c, "zero_diag", True)  # model.zero_diag (SPEC §6b.4)
         self.W = self._t(init_normal(rngs, (c.N, c.N), w_std, zero_diag=not keep_diag))
-        self.W_in = self._t(init_normal(rngs, (c.N, n_in), c.sigma_in))
+        in_rngs = rngs if in_rngs is None else in_rngs
+        if c.in_conn == "sparse_pos":
+            self.W_in = self._t(sparse_positive(in_rngs, c.N, n_in, in_first, c))
+        else:
+            self.W_in = self._t(init_normal(in_rngs, (c.N, n_in), c.sigma_in))
+        self.window_count: torch.Tensor | None = None  # spikes of the last window (substeps)
+        self.no_rec = c.w_std == 0 and c.lr_W == 0
+        """W = 0 at init and never learned: W ŝ = 0 exactly, the product is skipped."""
         self.sparse = False  # W ŝ by its recursion while W is fixed (subclasses decide)
         self._W_T: torch.Tensor | None = None  # Wᵀ contiguous, for the sparse input
         self._W_T_key: tuple[int, ...] = ()  # the _w_key() of the W that _W_T was made from
@@ -129,7 +174,9 @@ class SpikingModule:
         the one of the last step. Wᵀ is copied once per new W, on its second step (a
         one-step W, as in short plans, takes the dense product instead of the copy)."""
         key = self._w_key()
-        if self.sparse and Ws_hat is None and self._Ws_hat_key in (None, key):
+        if self.no_rec:
+            Ws_hat = torch.zeros(self.B, self.N, device=self.device, dtype=self.dtype)
+        elif self.sparse and Ws_hat is None and self._Ws_hat_key in (None, key):
             if self._W_T_key != key and self._Ws_hat_key == key:
                 self._W_T = self.W.transpose(1, 2).contiguous()
                 self._W_T_key = key
@@ -137,8 +184,32 @@ class SpikingModule:
                 Ws_hat = recurrent_input(self.state, self._W_T, self.lif)
         self._Ws_hat_key = key
         I = bmm(self.W_in, x.unsqueeze(-1)).squeeze(-1)
+        if self.c.substeps > 1:
+            return self._window(I, Ws_hat)
         self.state = lif_step(self.state, self.W, I, self.lif, u, Ws_hat)
         return self.state
+
+    def _window(self, I: torch.Tensor, Ws_hat: torch.Tensor | None) -> LIFState:
+        """K = ``substeps`` LIF steps on the held input I (deterministic spikes); the readout
+        filtered once from the window's spike count n: s̄ ← d_ro s̄ + (1 - d_ro) n (without
+        recurrence, in place: :func:`biodream.neurons.lif_window`)."""
+        if self.no_rec:
+            self.state, self.window_count = lif_window(self.state, I, self.lif, self.c.substeps)
+            return self.state
+        st, n = self.state, torch.zeros_like(self.state.s)
+        for k in range(self.c.substeps):
+            st = lif_step(st, self.W, I, self.lif, None, Ws_hat if k == 0 else None)
+            n += st.s
+        d = self.lif.d_ro
+        self.state, self.window_count = st._replace(s_bar=d * self.state.s_bar + (1.0 - d) * n), n
+        return self.state
+
+    def rate(self) -> torch.Tensor:
+        """Spikes per neuron and Δt of the last env step, (B,): the mean of s, or with
+        ``substeps`` K > 1 the window's count over K."""
+        if self.c.substeps > 1 and self.window_count is not None:
+            return self.window_count.mean(-1) / self.c.substeps
+        return self.state.s.mean(-1)
 
     def snapshot(self) -> tuple:
         """The dynamic state, to :meth:`restore` after an imagined excursion (planning)."""
@@ -168,8 +239,10 @@ class Agent(SpikingModule):
     c: AgentConfig
     opt: BatchedAdam
 
-    def __init__(self, c: AgentConfig, adam: AdamConfig, D: int, K: int, rngs, device, dtype):
-        super().__init__(c, D, rngs, device, dtype)
+    def __init__(
+        self, c: AgentConfig, adam: AdamConfig, D: int, K: int, rngs, device, dtype, in_rngs=None
+    ):
+        super().__init__(c, D, rngs, device, dtype, in_rngs)
         self.K = K
         self.R_pi = self._t(init_normal(rngs, (K, c.N), c.R_pi_std))
         params = {"W": (self.W, c.lr_W), "R_pi": (self.R_pi, c.lr_R_pi)}
@@ -206,6 +279,8 @@ class Agent(SpikingModule):
     def policy(self) -> torch.Tensor:
         """π = softmax(c_y R^π s̄), (B, K)."""
         y = self.c.c_y * readout(self.R_pi, self.state.s_bar)
+        if self.c.logit_max is not None:
+            y = y.clamp(max=self.c.logit_max)
         return torch.softmax(y, dim=-1)
 
     def state_tensors(self) -> dict[str, torch.Tensor]:
@@ -291,7 +366,7 @@ class WorldModel(SpikingModule):
     """M: (a, ξ_in) → (Δξ̂ = R^ξ s̄, r̂ = R^r s̄); learns W^M, R^ξ, R^r every awake step."""
 
     c: ModelConfig
-    fused: ModelAdam | None  # the compiled learning pass, else None (torch.optim.Adam)
+    fused: ModelAdam | ReadoutAdam | None  # the compiled learning pass, else None
     r_star: torch.Tensor  # (B,) r*, the reward target of awake learning
 
     def __init__(
@@ -304,21 +379,32 @@ class WorldModel(SpikingModule):
         device,
         dtype,
         n_in: int | None = None,
+        in_rngs=None,
     ):
         """D world variables to predict, K actions; ``n_in`` inputs of ξ (D unless the input
         code is a population code, :mod:`biodream.inputs`)."""
-        super().__init__(c, K + (D if n_in is None else n_in), rngs, device, dtype)
+        n_xi = D if n_in is None else n_in
+        super().__init__(c, K + n_xi, rngs, device, dtype, in_rngs, in_first=K)
         self.K, self.D = K, D
         z = np.zeros((len(rngs), 1, c.N))
         self.R_xi = self._t(np.zeros((len(rngs), D, c.N)))
         self.R_r = self._t(z)
         self.sparse = _sparse(c.rec_kernel, device, c.N)
         fn = None
-        if c.kernel == "compiled" or (c.kernel == "auto" and c.N >= 256):
+        if self.no_rec:  # only the readouts learn: W's N x N pass is skipped (W stays 0)
+            fn = compiled_readout_adam(device)
+            if fn is not None:
+                self.opt = self.fused = ReadoutAdam(self.R_xi, self.R_r, c, adam, fn)
+            else:
+                R_xi, R_r = (self.R_xi, c.lr_R_xi), (self.R_r, c.lr_R_r)
+                self.opt, self.fused = BatchedAdam({"R_xi": R_xi, "R_r": R_r}, adam), None
+        elif c.kernel == "compiled" or (c.kernel == "auto" and c.N >= 256):
             fn = compiled_model_adam(device)
             if fn is None and c.kernel == "compiled":
                 raise RuntimeError("model.kernel=compiled: torch.compile does not work here")
-        if fn is not None:
+        if self.no_rec:
+            pass
+        elif fn is not None:
             self.opt = self.fused = ModelAdam(self.W, self.R_xi, self.R_r, c, adam, fn)
         else:
             W, R_xi, R_r = (self.W, c.lr_W), (self.R_xi, c.lr_R_xi), (self.R_r, c.lr_R_r)
@@ -358,7 +444,16 @@ class WorldModel(SpikingModule):
     def learn(self, eps_xi: torch.Tensor, eps_r: torch.Tensor, mask=None) -> None:
         """One Adam ascent step of the world-model rule (SPEC §4) with errors ε_ξ, ε_r."""
         st, c = self.state, self.c
-        if isinstance(self.opt, BatchedAdam):  # that is, self.fused is None
+        if self.no_rec:  # W = 0 and never learned: the readouts' rank-1 steps alone
+            f = ModelFactors(st.e, st.e, st.s_bar, eps_xi, eps_r)  # post, e unused
+            if isinstance(self.opt, BatchedAdam):
+                g = self.opt.grads
+                g["R_xi"].copy_(eps_xi.unsqueeze(-1) * st.s_bar.unsqueeze(-2))
+                g["R_r"].copy_(eps_r.view(-1, 1, 1) * st.s_bar.unsqueeze(-2))
+                self.opt.step(mask)
+            else:
+                self.opt.step(f, st.s_bar, mask)
+        elif isinstance(self.opt, BatchedAdam):  # that is, self.fused is None
             g = self.opt.grads
             G = (g["W"], g["R_xi"], g["R_r"])
             model_gradients(eps_xi, eps_r, self.p(), st.e, st.s_bar, self.R_xi, self.R_r,

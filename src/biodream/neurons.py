@@ -180,3 +180,24 @@ def pseudo_derivative(v: torch.Tensor, p: LIFParameters) -> torch.Tensor:
     """p = σ(x)(1 - σ(x)), x = (v - v_th)/δv_p: the surrogate of ∂s/∂v (SPEC §2)."""
     sig = rowwise(torch.sigmoid, (v - p.v_th) / p.dv_p)
     return sig * (1.0 - sig)
+
+
+def lif_window(
+    state: LIFState, I: torch.Tensor, p: LIFParameters, K: int
+) -> tuple[LIFState, torch.Tensor]:
+    """K steps of :func:`lif_step` on the held input I with no recurrent input (W ŝ = 0) and
+    deterministic spikes, in place on copies; the readout filtered once from the window's
+    spike count n, s̄ ← d_ro s̄ + (1 - d_ro) n (``substeps``; the DYNAP-SE follow-up's read
+    window). The same numbers as K calls of :func:`lif_step` (tested). Returns the state
+    and the window's spike counts n (B, N)."""
+    v, s, s_hat, e = (x.clone() for x in state[:4])
+    n = torch.zeros_like(s)
+    drive = (1.0 - p.d_m) * (I + p.h)
+    for _ in range(K):
+        s_hat.mul_(p.d_s).add_((1.0 - p.d_s) * s)
+        v.mul_(p.d_m).add_(drive).sub_(p.w_res * s)
+        e.mul_(p.d_m).add_((1.0 - p.d_m) * s_hat)
+        s.copy_(v > p.v_th)
+        n.add_(s)
+    s_bar = p.d_ro * state.s_bar + (1.0 - p.d_ro) * n
+    return LIFState(v=v, s=s, s_hat=s_hat, e=e, s_bar=s_bar, Ws_hat=torch.zeros_like(v)), n

@@ -72,6 +72,8 @@ class BatchedAdam:
                 v.grad = self.grads[k][b]
             self.views[k] = views
             groups.append({"params": views, "lr": lr})
+        self.lrs = [lr for _, lr in params.values()]
+        self.drop, self.drop_every = adam.drop, adam.drop_every
         fused = self.tensors[next(iter(self.tensors))].dtype in (torch.float32, torch.float64)
         self.opt = torch.optim.Adam(
             groups,
@@ -82,7 +84,22 @@ class BatchedAdam:
         )
 
     def step(self, mask: torch.Tensor | None = None) -> None:
-        """One ascent step on the realizations where ``mask`` (B,) is True (all if None)."""
+        """One ascent step on the realizations where ``mask`` (B,) is True (all if None);
+        with ``adam.drop`` < 1, step t of a realization uses lr·drop^⌊(t-1)/drop_every⌋
+        (realizations at different factors step in separate calls)."""
+        if self.drop == 1.0:
+            self._step(mask)
+            return
+        views = next(iter(self.views.values()))
+        t = np.array([int(self.opt.state.get(v, {}).get("step", 0)) + 1 for v in views])
+        keep = np.ones(len(t), bool) if mask is None else mask.cpu().numpy().astype(bool)
+        factor = self.drop ** ((t - 1) // self.drop_every)
+        for f in np.unique(factor[keep]):
+            for group, lr in zip(self.opt.param_groups, self.lrs, strict=True):
+                group["lr"] = lr * float(f)
+            self._step(torch.as_tensor(keep & (factor == f)))
+
+    def _step(self, mask: torch.Tensor | None) -> None:
         if mask is None or bool(mask.all()):
             self.opt.step()
             return
@@ -183,6 +200,17 @@ def _model_adam_pass(
     return _rank1_adam_pass(W, f.post, f.e, s_hat_next, offdiag, step.lr_bc1[0], step, h)
 
 
+def _readout_adam_pass(
+    R_xi: AdamSlot, R_r: AdamSlot, f: ModelFactors, step: AdamStep, h: AdamHyper
+) -> None:
+    """The world model's learning step when only its readouts learn (W = 0, lr_W = 0, the
+    DYNAP-SE follow-up's): Adam ascent on R^ξ with G_ξ = outer(ε_ξ, s̄) and on R^r with
+    G_r = outer(ε_r, s̄), as :func:`_model_adam_pass` without W."""
+    pre = f.s_bar.unsqueeze(-2)
+    _adam_ascent(R_xi, f.eps_xi.unsqueeze(-1) * pre, step.lr_bc1[0], step, h)
+    _adam_ascent(R_r, f.eps_r.view(-1, 1, 1) * pre, step.lr_bc1[1], step, h)
+
+
 _COMPILED: dict[tuple[str, str], object] = {}
 
 
@@ -219,6 +247,7 @@ class _FusedAdam:
 
     def __init__(self, params: dict[str, tuple[torch.Tensor, float]], adam: AdamConfig, fn):
         self.params, self.fn = params, fn
+        self.drop, self.drop_every = adam.drop, adam.drop_every
         self.hyper = AdamHyper(adam.beta1, adam.beta2, adam.eps)
         self.slots = {
             k: AdamSlot(t, torch.zeros_like(t), torch.zeros_like(t)) for k, (t, _) in params.items()
@@ -233,7 +262,8 @@ class _FusedAdam:
         t = np.maximum(self.steps, 1).astype(np.float64)
         W = next(iter(self.params.values()))[0]
         b1, b2 = self.hyper.b1, self.hyper.b2
-        rows = [lr / (1 - b1**t) for _, lr in self.params.values()]
+        drop = self.drop ** ((np.maximum(self.steps, 1) - 1) // self.drop_every)  # adam.drop
+        rows = [lr * drop / (1 - b1**t) for _, lr in self.params.values()]
         rows += [np.sqrt(1 - b2**t), keep]
         cols = torch.from_numpy(np.stack(rows)).to(W.device, W.dtype).view(len(rows), -1, 1, 1)
         return AdamStep(cols[:-2], cols[-2], cols[-1] > 0)
@@ -277,3 +307,28 @@ class ModelAdam(_FusedAdam):
         return self.fn(
             p["W"], p["R_xi"], p["R_r"], f, s_hat_next, self.offdiag, self._begin(mask), self.hyper
         )
+
+
+def compiled_readout_adam(device: torch.device | str = "cpu"):
+    """The compiled form of :func:`_readout_adam_pass`, or None where torch.compile fails."""
+    z = torch.zeros(1, 2, 2, device=device)
+    one = z[:, :1, :1] + 1
+    R_xi = AdamSlot(z.clone(), z.clone(), z.clone())
+    R_r = AdamSlot(z[:, :1].clone(), z[:, :1].clone(), z[:, :1].clone())
+    f = ModelFactors(z[:, 0], z[:, 0], z[:, 0], z[:, 0], z[:, 0, 0])
+    step = AdamStep(torch.stack([one] * 2), one, one > 0)
+    return _compile("readout", _readout_adam_pass, R_xi, R_r, f, step, AdamHyper(0.9, 0.999, 1e-5))
+
+
+class ReadoutAdam(_FusedAdam):
+    """Adam ascent on the world model's R^ξ and R^r alone (W = 0 and never learned), in one
+    compiled call per step: :class:`ModelAdam` without W."""
+
+    def __init__(self, R_xi, R_r, c: ModelConfig, adam: AdamConfig, fn):
+        super().__init__({"R_xi": (R_xi, c.lr_R_xi), "R_r": (R_r, c.lr_R_r)}, adam, fn)
+
+    def step(self, f: ModelFactors, s_hat_next: torch.Tensor, mask=None) -> torch.Tensor:
+        """One ascent step where ``mask`` is True; returns the next W ŝ (= 0)."""
+        p = self.slots
+        self.fn(p["R_xi"], p["R_r"], f, self._begin(mask), self.hyper)
+        return torch.zeros_like(s_hat_next)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from biodream.config import Config, resolve
+from biodream.config import DEFAULT_PRESET, Config, resolve
 
 
 class ExperimentError(ValueError):
@@ -49,6 +49,9 @@ class Panel:
     """What the paper reports for this panel."""
     paper: bool = True
     """A panel of the paper (``reproduce all`` runs these); False: a study of this project."""
+    preset: str | None = None
+    """The preset its conditions start from when ``--preset`` is not given (None: the
+    default preset, ``authors``)."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Figure options: ``record="last"`` (record the last game), ``ylim``, ``threshold``
     (reward for the interactions-to-threshold statistic), ``n_frames``, ``xi_index``;
@@ -244,6 +247,26 @@ def confirmation(
         extra={"control": pairs, "first_game": 50, "threshold": -0.5},
     )
 
+
+_SLOW_LR = "agent.lr_R_pi=0.002"
+_DYNAPSE_CONDITIONS = {
+    "no dreaming": [_NO_DREAM],
+    "dreaming": [_DREAM],
+    "no dreaming, 1 equal update": [_NO_DREAM, "phases.replay_updates=1"],
+    "no dreaming, lr 0.002": [_NO_DREAM, _SLOW_LR],
+    "dreaming, lr 0.002": [_DREAM, _SLOW_LR],
+}
+"""Issue 26 §2: the DYNAP-SE follow-up's protocol (``--preset dynapse``): its two
+conditions at its committed policy lr 0.004, the equal-updates control it lacked (one extra
+update per game from the real game's own evidence), and the lr-matched pair at the 0.002 its
+config notes "for dreaming" (which lr its runs used cannot be told from its files)."""
+_DYNAPSE_PAIRS = [
+    ("dreaming", "no dreaming"),
+    ("dreaming", "no dreaming, 1 equal update"),
+    ("no dreaming, 1 equal update", "no dreaming"),
+    ("dreaming, lr 0.002", "no dreaming, lr 0.002"),
+    ("dreaming, lr 0.002", "no dreaming"),
+]
 
 CEILING_OFFSET = 200
 """The first realization of issue 25's confirmation: 200-229, never used before (screening
@@ -447,6 +470,19 @@ PANELS: dict[str, Panel] = {
             "- (pre-registered: docs/dreams-that-pay.md)",
             _CRITIC_CONDITIONS,
         ),
+        _curves(
+            "dynapse",
+            "Issue 26: the DYNAP-SE follow-up's protocol off-chip, with its equal-updates "
+            "control (Pong RAM, 2000 games)",
+            "pong-ram",
+            "- (the follow-up, on chip: dreaming AUC -0.15 +- 0.19 vs no dreaming -0.74 +- "
+            "0.16 over its 40 blocks, p = 0.014; no equal-updates control)",
+            conditions=_DYNAPSE_CONDITIONS,
+            plot="study",
+            paper=False,
+            preset="dynapse",
+            extra={"control": _DYNAPSE_PAIRS, "first_game": 50, "threshold": 0.0},
+        ),
         _study(
             "ceiling-screening",
             "Issue 25 screening: branched dreams in the learned model and in the emulator "
@@ -532,11 +568,13 @@ def condition_config(
     label: str,
     realizations: int | None = None,
     games: int | None = None,
-    preset: str = "authors",
+    preset: str | None = None,
     extra_overrides: Sequence[str] = (),
     device: str = "cpu",
 ) -> Config:
-    """The :class:`Config` one condition of a panel runs with."""
+    """The :class:`Config` one condition of a panel runs with (``preset`` None: the panel's,
+    else the default preset)."""
+    preset = preset or panel.preset or DEFAULT_PRESET
     n_games = panel.games if games is None else games
     overrides = list(panel.conditions[label])
     if panel.extra.get("record") == "last":

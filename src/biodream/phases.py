@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -19,6 +20,8 @@ from .worlds.base import IN_PLAY, World, WorldSpec, step_all
 # Stream purposes: every random draw is keyed (seed, realization, game, purpose, k).
 INIT, WORLD, AWAKE, DREAM, PLAN, BRANCH = 0, 1, 2, 3, 4, 5
 ACTION, AGENT_SPIKES, MODEL_SPIKES, XI0 = 0, 1, 2, 3
+SHARED = 2**32 - 1
+"""The realization index of draws shared by all realizations (``inputs.shared_W_in``)."""
 
 
 class Streams:
@@ -78,10 +81,13 @@ class System:
         streams = Streams(cfg.seed, [cfg.realization_offset + b for b in range(B)])
         D, K = spec.dim, spec.n_actions
         n_in = n_inputs(D, cfg.inputs.code, cfg.inputs.units)
-        agent = Agent(cfg.agent, cfg.adam, n_in, K, streams.rngs(INIT, 0), device, dtype)
+        shared = Streams(cfg.seed, [SHARED] * B) if cfg.inputs.shared_W_in else None
+        agent = Agent(cfg.agent, cfg.adam, n_in, K, streams.rngs(INIT, 0), device, dtype,
+                      in_rngs=shared.rngs(INIT, 0) if shared else None)  # fmt: skip
         model = WorldModel(
-            cfg.model, cfg.adam, D, K, streams.rngs(INIT, 1), device, dtype, n_in=n_in
-        )
+            cfg.model, cfg.adam, D, K, streams.rngs(INIT, 1), device, dtype, n_in=n_in,
+            in_rngs=shared.rngs(INIT, 1) if shared else None,
+        )  # fmt: skip
         big = torch.full((B, D), float("inf"), dtype=dtype, device=device)
         return cls(
             cfg,
@@ -114,7 +120,7 @@ class System:
     def __post_init__(self):
         c = self.cfg.inputs
         offset, scale = self.tensor(self.spec.xi_offset), self.tensor(self.spec.xi_scale)
-        self.input_code = InputCode(offset, scale, c.code, c.units, c.width)
+        self.input_code = InputCode.from_config(offset, scale, c)
         self.delta_clip = (
             self.cfg.model.delta_clip
             if self.cfg.model.delta_clip is not None
@@ -287,10 +293,10 @@ class _GameStats:
             self.reward += tr.r_np * tr.live_np
             self.n_agent += tr.live_np
             self.ent -= (pi * torch.log(pi.clamp_min(1e-30))).sum(-1) * tr.live
-            self.a_spk += agent.state.s.mean(-1) * tr.live
+            self.a_spk += agent.rate() * tr.live
         self.sq_xi += (m.eps_xi**2).mean(-1) * tr.live
         self.sq_r += m.eps_r**2 * tr.live
-        self.m_spk += model.state.s.mean(-1) * tr.live
+        self.m_spk += model.rate() * tr.live
         self.n_model += tr.live_np
 
     def result(self) -> GameResult:
@@ -483,21 +489,24 @@ def plan(
 
 
 def _real_start(system: System, u_ms, rec: NullRecorder) -> tuple[torch.Tensor, np.ndarray]:
-    """The authors' dream start (SPEC §6a.1): reset every real env and step it T_warmup + 1
-    times with NOOP; the model steps on (NOOP, ξ) of the first T_warmup of those states (no
-    learning), the agent is not stepped. Returns ξ_0 (the last state) and the env steps (B,)."""
-    n, B, D = system.cfg.phases.T_warmup, system.B, system.spec.dim
+    """The authors' dream start (SPEC §6a.1): reset every real env, step it ``dream_noops``
+    times with NOOP unseen (0 in their code), then T_warmup + 1 times with NOOP; the model
+    steps on (NOOP, ξ) of the first T_warmup of those states (no learning), the agent is not
+    stepped. Returns ξ_0 (the last state) and the env steps (B,)."""
+    ph = system.cfg.phases
+    n, B, D = ph.T_warmup, system.B, system.spec.dim
     states = np.empty((n + 1, B, D))
     env_steps = np.zeros(B)
     x = np.stack([w.reset() for w in system.worlds])
     running = np.ones(B, bool)
-    for t in range(n + 1):
+    for t in range(-ph.dream_noops, n + 1):
         run = np.flatnonzero(running)  # an episode that ends in the warm-up keeps its state
         ws = [system.worlds[b] for b in run]
         for b, (xb, _, done) in zip(run, step_all(ws, [0] * run.size), strict=True):
             x[b], running[b] = xb, not done
         env_steps[run] += 1
-        states[t] = x
+        if t >= 0:
+            states[t] = x
     noop = torch.zeros(B, dtype=torch.long, device=system.device)
     zero = torch.zeros(B, dtype=system.dtype, device=system.device)
     for t in range(n):
@@ -603,17 +612,29 @@ def _masked(mod, old, live: torch.Tensor) -> None:
     mod.state = type(old)(*(torch.where(m, n, o) for n, o in zip(mod.state, old, strict=True)))
 
 
-def branch(system: System, game: int, k: int) -> np.ndarray:
-    """Branched dream k after game ``game`` (``phases.dream_branch``, issue 15; MBPO-like).
+class BranchStart(NamedTuple):
+    """Where a branched dream starts, after its warm-up (:func:`branch_start`)."""
 
-    Per realization, a start j ~ U{0..n-1} over the game's n agent steps (keyed stream); both
-    networks (reset) replay the game's real inputs before it without learning: the model
-    steps on (a_t, ξ_t) for the T_startup + j real steps, the agent on ξ_t for its j steps;
-    then T_branch imagined steps from the real ξ of agent step j (as a dream: e reset, clip
-    and stop as the dream options say), F from 0, and an agent update. Realizations start
-    their replay late by the difference of lengths, so that all branch points align.
-    Returns Σ r̂ (B,)."""
-    cfg, ph = system.cfg, system.cfg.phases
+    xi: torch.Tensor
+    """(B, D) the real ξ of agent step j, the dream's first state."""
+    j: np.ndarray
+    """(B,) the agent step of each realization's branch point."""
+    L: torch.Tensor
+    """(B,) the real steps replayed (T_startup + j, clamped to the game)."""
+    t0: int
+    """Steps of the warm-up (max L): the index of the dream's first step in the uniforms."""
+    u_act: torch.Tensor
+    u_as: torch.Tensor | None
+    u_ms: torch.Tensor | None
+
+
+def branch_start(system: System, game: int, k: int) -> BranchStart:
+    """The start of branched dream k after game ``game``: per realization, a start j ~
+    U{0..n-1} over the game's n agent steps (keyed stream); both networks (reset) replay the
+    game's real inputs before it without learning: the model steps on (a_t, ξ_t) for the
+    T_startup + j real steps, the agent on ξ_t for its j steps. Realizations start their
+    replay late by the difference of lengths, so that all branch points align."""
+    ph = system.cfg.phases
     agent, model = system.agent, system.model
     if system.game_inputs is None:
         raise RuntimeError("branch: the game's inputs were not kept (phases.dream_branch = 0?)")
@@ -642,20 +663,30 @@ def branch(system: System, game: int, k: int) -> np.ndarray:
         old = model.state
         model.predict(acts[idx, rows], xi_in, _u(u_ms, i))
         _masked(model, old, t >= 0)
+    return BranchStart(xs[L, rows], j, L, n, u_act, u_as, u_ms)
+
+
+def branch(system: System, game: int, k: int) -> np.ndarray:
+    """Branched dream k after game ``game`` (``phases.dream_branch``, issue 15; MBPO-like):
+    the start of :func:`branch_start`, then T_branch imagined steps from the real ξ of agent
+    step j (as a dream: e reset, clip and stop as the dream options say), F from 0, and an
+    agent update. Returns Σ r̂ (B,)."""
+    cfg, ph = system.cfg, system.cfg.phases
+    st = branch_start(system, game, k)
     ev = system.evidence(ph.T_branch) if cfg.agent.learn_dream else None
     _, ret = imagine(
         system,
-        xs[L, rows],
+        st.xi,
         ph.T_branch,
         ev,
-        u_act,
-        u_as,
-        u_ms,
-        t0=n,
+        st.u_act,
+        st.u_as,
+        st.u_ms,
+        t0=st.t0,
         clip=ph.dream_clip,
         reset_e=ph.dream_reset_eligibility,
         stop=ph.dream_stop_out_of_play,
     )
     if ev is not None:
-        agent.update(*ev.total(), mask=system.dream_mask(), dream=True)
+        system.agent.update(*ev.total(), mask=system.dream_mask(), dream=True)
     return ret.cpu().numpy()

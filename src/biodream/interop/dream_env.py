@@ -109,7 +109,7 @@ class DreamEnv(gym.Env):
             for v in (spec.xi_offset, spec.xi_scale)
         )
         c = cfg.inputs
-        self.input_code = InputCode(offset, scale, c.code, c.units, c.width)
+        self.input_code = InputCode.from_config(offset, scale, c)
         if c.code == "population":
             k = n_inputs(spec.dim, c.code, c.units)
             lo_in, hi_in = np.zeros(k), np.ones(k)
