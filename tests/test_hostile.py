@@ -329,6 +329,54 @@ def test_two_trainings_at_once(tmp_path):
     assert rows(d) == games_done(d) * B  # the first one's rows only, each once
 
 
+_HOLDER = """
+import fcntl, os, sys, time
+os.makedirs(sys.argv[1], exist_ok=True)
+fd = os.open(os.path.join(sys.argv[1], ".reproduce.lock"), os.O_RDWR | os.O_CREAT)
+fcntl.flock(fd, fcntl.LOCK_EX)
+os.write(fd, f"{os.getpid()}\\n".encode())
+print("held", flush=True)
+time.sleep(600)
+"""
+
+
+def test_a_second_reproduce_of_one_panel_folder_is_refused(tmp_path):
+    """Issue 27: two `reproduce` of one panel folder cannot split its conditions between
+    them: while a process holds the panel's lock, a second is refused in one line before
+    it writes anything; the lock is free again once its holder is killed."""
+    out = tmp_path / "fig2c"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", _HOLDER, str(out)], stdout=subprocess.PIPE, text=True, env=ENV
+    )
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        args = ["--preset", "debug", "-B", 1, "--games", 1, "--jobs", 1, "--no-progress"]
+        line = one_line(biodream("reproduce", "fig2c", *args, "--out", out))
+        assert "another `biodream reproduce` is running on this panel folder" in line
+        assert f"pid {holder.pid}" in line
+        assert [p.name for p in out.iterdir()] == [".reproduce.lock"]  # nothing made
+    finally:
+        holder.kill()
+        holder.wait()
+    from biodream.experiments import lock_panel
+
+    with lock_panel(out):  # the kernel freed it with its holder
+        assert (out / ".reproduce.lock").read_text() == f"{os.getpid()}\n"
+
+
+def test_a_planted_panel_lock_link_is_refused(tmp_path):
+    out = tmp_path / "fig2c"
+    out.mkdir()
+    target = tmp_path / "user-file"
+    target.write_text("mine\n")
+    (out / ".reproduce.lock").symlink_to(target)
+    args = ["--preset", "debug", "-B", 1, "--games", 1, "--jobs", 1, "--no-progress"]
+    line = one_line(biodream("reproduce", "fig2c", *args, "--out", out))
+    assert "a link, not a lock file" in line
+    assert target.read_text() == "mine\n"
+    assert sorted(p.name for p in out.iterdir()) == [".reproduce.lock"]
+
+
 # --------------------------------------------------------------------------- metrics.csv
 
 

@@ -11,6 +11,7 @@ import json
 import math
 import os
 from collections.abc import Sequence
+from contextlib import AbstractContextManager, ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +19,7 @@ from biodream import figures, stats
 from biodream.config import Config
 from biodream.panels import ExperimentError, Panel, condition_config, condition_dirs, get_panel
 from biodream.runs import RunError, being_written, checkpoint_games, read_config, run_finished
-from biodream.safe_io import read_text, write_text
+from biodream.safe_io import ensure_dir, hold_lock, read_text, write_text
 from biodream.scheduling import (
     copy_run,
     execute_tasks,
@@ -75,8 +76,6 @@ def run_panels(
     """
     if order not in ("longest", "listed"):
         raise ExperimentError(f"order {order!r} (valid: longest, listed)")
-    plans = []
-    finished = finished_runs(shared_root) if shared_root is not None else {}
     all_configs = [  # every config checked before any folder is made
         {
             label: condition_config(
@@ -91,8 +90,44 @@ def run_panels(
             raise ExperimentError(f"{panel.name}: nothing to train (games is 0)")
         for c in configs.values():
             check_sizes(c)
+    with ExitStack() as locks:
+        for _, out in panels:  # every panel folder locked before anything is written
+            locks.enter_context(lock_panel(Path(out)))
+        finished = finished_runs(shared_root) if shared_root is not None else {}
+        return _run_locked(
+            panels, all_configs, finished, jobs, progress, order, backend, address, tensorboard
+        )
+
+
+PANEL_LOCK = ".reproduce.lock"
+"""The lock file of a panel folder (see :func:`lock_panel`)."""
+
+
+def lock_panel(out: Path) -> AbstractContextManager[None]:
+    """Hold ``out/.reproduce.lock`` (``out`` created if missing) while ``reproduce`` runs a
+    panel there: a second ``reproduce`` of the same folder is refused in one line, instead
+    of splitting the panel's conditions between the two. Freed when the process dies."""
+    ensure_dir(out)
+    return hold_lock(
+        out / PANEL_LOCK,
+        f"{out}: another `biodream reproduce` is running on this panel folder; "
+        "wait for it to end (or see --status)",
+    )
+
+
+def _run_locked(
+    panels: Sequence[tuple[Panel, Path]],
+    all_configs: list[dict[str, Config]],
+    finished: dict[str, Path],
+    jobs: int,
+    progress: bool,
+    order: str,
+    backend: str,
+    address: str | None,
+    tensorboard: Path | None,
+) -> list[Path]:
+    plans = []
     for (panel, out), configs in zip(panels, all_configs, strict=True):
-        Path(out).mkdir(parents=True, exist_ok=True)
         dirs = condition_dirs(panel, out)
         reuse_finished(configs, dirs, finished, progress)
         plans.append((panel, configs, dirs))

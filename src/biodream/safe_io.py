@@ -17,12 +17,14 @@ Every refusal is a :class:`RunError` with one line.
 
 from __future__ import annotations
 
+import fcntl
 import io
 import os
 import shutil
 import stat
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
@@ -166,6 +168,39 @@ def write_with(
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
     return write_bytes(path, data, root)
+
+
+@contextmanager
+def hold_lock(path: Path | str, busy: str) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on the lock file ``path`` (a regular file, created if
+    missing, never through a link) while the block runs; the holder's pid is written in
+    it. Another process holding it: a :class:`RunError` ``busy`` (with that pid). The
+    kernel frees the lock when the holder dies, so a killed process never blocks the next
+    one."""
+    path = Path(path)
+    flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags, 0o644)
+    except OSError as err:
+        if os.path.islink(path):
+            raise RunError(f"{path}: a link, not a lock file; refused (remove it)") from None
+        if os.path.isdir(path):
+            raise RunError(f"{path}: a folder where a lock file belongs; refused") from None
+        raise err
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise RunError(f"{path}: not a regular file; refused (remove it)")
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
+            who = f" (pid {holder})" if holder.isdigit() else ""
+            raise RunError(busy + who) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # closing gives the lock back
 
 
 # ----------------------------------------------------------------------------- reads
