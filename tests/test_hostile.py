@@ -601,6 +601,43 @@ def test_reproduce_killed_leaves_no_worker_training(tmp_path):
             pass
 
 
+def _marked(mark: str) -> set[int]:
+    """Live processes (not zombies) whose environment holds ``mark``."""
+    found = set()
+    for env in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if mark.encode() in env.read_bytes():
+                found.add(int(env.parent.name))
+        except OSError:
+            continue
+    return _alive(found)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_reproduce_killed_during_start_up_leaves_no_process(tmp_path):
+    """Issue 27: ``kill -9`` of ``reproduce`` while its workers start (before they import
+    torch: seconds on a loaded machine) leaves no worker and no forkserver a few seconds
+    later (each one used to live until its start-up ended, up to 10 s under load)."""
+    mark = f"biodream-test-{os.getpid()}-{time.monotonic_ns()}"
+    out = tmp_path / "fig2c"
+    args = ["reproduce", "fig2c", "--preset", "debug", "-B", 1, "--games", 2000, "--jobs", 2]
+    p = subprocess.Popen(
+        [*BIODREAM, *map(str, args), "--no-reuse", "--no-progress", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=dict(ENV, BIODREAM_TEST_MARK=mark),
+    )
+    wait_for(p, lambda: bool(_descendants_below(p.pid)))  # a worker forked, starting up
+    assert p.poll() is None
+    p.kill()
+    p.wait(timeout=30)
+    t0 = time.monotonic()
+    while _marked(mark) and time.monotonic() - t0 < 3:
+        time.sleep(0.05)
+    assert not _marked(mark), "processes of reproduce outlived it by 3 s"
+    assert all(rows(d) <= 0 for d in _training(out))  # killed before any game
+
+
 def test_reproduce_sigterm_stops_workers_after_their_game(tmp_path):
     out = tmp_path / "fig2c"
     p = _reproduce(out)

@@ -94,17 +94,40 @@ def _stop_worker(signum, frame) -> None:
 
 
 def local_worker(parent: int) -> None:
-    """Initializer of a local pool worker: one thread; killed (SIGKILL, which its run
-    survives: it resumes from its checkpoint) as soon as the process ``parent`` that runs
-    the pool is gone, so no training outlives a killed ``reproduce``; in a process group of
-    its own (a Ctrl-C reaches the parent only, which sends each worker one SIGTERM); a
-    SIGTERM between tasks, or during one (which stops after its game, with a checkpoint),
-    ends its work."""
-    one_thread()
+    """Initializer of a local pool worker: killed (SIGKILL, which its run survives: it
+    resumes from its checkpoint) as soon as the process ``parent`` that runs the pool is
+    gone, so no training outlives a killed ``reproduce``; then one thread; in a process
+    group of its own (a Ctrl-C reaches the parent only, which sends each worker one
+    SIGTERM); a SIGTERM between tasks, or during one (which stops after its game, with a
+    checkpoint), ends its work.
+
+    The watch starts first, before torch is imported (seconds on a loaded machine, during
+    which a killed parent used to leave its workers running): a thread waiting on the
+    parent's pidfd, and on Linux ``PR_SET_PDEATHSIG`` too (the kernel kills the worker when
+    its own parent, the forkserver, ends: the forkserver ends with the pool's process)."""
+    _set_parent_death_signal()
+    threading.Thread(target=_die_with, args=(parent,), daemon=True).start()
     os.setpgid(0, 0)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _stop_worker)
-    threading.Thread(target=_die_with, args=(parent,), daemon=True).start()
+    one_thread()
+
+
+PR_SET_PDEATHSIG = 1
+"""``prctl`` option (linux/prctl.h): the signal this process gets when its parent ends."""
+
+
+def _set_parent_death_signal() -> None:
+    """SIGKILL this process when its parent process ends (Linux; elsewhere nothing)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError, TypeError):  # no libc prctl: the pidfd watch remains
+        pass
 
 
 def _die_with(pid: int) -> None:
@@ -192,6 +215,10 @@ def _run_local(tasks: list[Task], jobs: int, progress: bool, logs: list) -> None
             train_one(cfg, d, progress, log)
         return
     ctx = get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
+    if ctx.get_start_method() == "forkserver":
+        # the forkserver imports this module once, so a worker forked from it starts
+        # watching its parent at once, instead of after importing biodream (see local_worker)
+        ctx.set_forkserver_preload(["__main__", __name__])
     pool = ProcessPoolExecutor(
         max_workers=min(jobs, len(tasks)),
         mp_context=ctx,
