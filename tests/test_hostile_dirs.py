@@ -546,3 +546,119 @@ def test_a_crafted_gym_state_is_refused_in_one_line(tmp_path, attack):
     meta["sha256"] = _digest(t, meta)
     save_file(t, str(path), metadata=meta)
     assert "checkpoint" in one_line(biodream("train", "--resume", d, "--no-progress"))
+
+
+# --------------------------------------------------------------------------- encoder, diagnose
+
+ENCODER_FILES = [
+    "encoder.safetensors",
+    "encoder.json",
+    "metrics.json",
+    "curve.png",
+    "reconstructions.png",
+]
+ENCODER = ["encoder", "train", "--world", "boxing", "--frames", 40, "--epochs", 1]
+
+
+def test_encoder_train_writes_through_no_planted_link(tmp_path):
+    from biodream.worlds.encoders import load_encoder
+
+    out = tmp_path / "enc"
+    targets = {name: tmp_path / f"user-{name}" for name in ENCODER_FILES}
+    for name, target in targets.items():
+        plant(out / name, target)
+    p = biodream(*ENCODER, "--out", out)
+    assert p.returncode == 0, p.stderr
+    for name, target in targets.items():
+        assert target.read_text() == SECRET, name
+        assert (out / name).is_file() and not (out / name).is_symlink(), name
+    load_encoder(out)  # what took the links' place is the encoder
+
+
+def test_encoder_train_refuses_a_folder_where_a_file_belongs_before_training(tmp_path):
+    out = tmp_path / "enc"
+    (out / "curve.png").mkdir(parents=True)
+    assert "curve.png" in one_line(biodream(*ENCODER, "--out", out))
+    assert [p.name for p in out.iterdir()] == ["curve.png"]  # nothing trained, nothing written
+
+
+def test_save_encoder_writes_through_no_link(tmp_path):
+    from biodream.worlds.encoder_training import make_autoencoder
+    from biodream.worlds.encoders import load_encoder, save_encoder
+
+    model = make_autoencoder("paper", (16, 12), code=4, hidden=(8,))
+    out = tmp_path / "enc"
+    for name in ("encoder.safetensors", "encoder.json"):
+        plant(out / name, tmp_path / f"user-{name}")
+    save_encoder(out, model, {"note": "x"})
+    for name in ("encoder.safetensors", "encoder.json"):
+        assert (tmp_path / f"user-{name}").read_text() == SECRET
+        assert not (out / name).is_symlink()
+    assert load_encoder(out)[1] == {"note": "x"}
+
+
+HORIZON = "k,variable,rms_error,rms_persistence,branches\n1,ball_x,0.5,0.7,4\n2,ball_x,0.6,0.9,4\n"
+ALIGNMENT = (
+    "update,source,cosine,ci_low,ci_high\n"
+    "W,real (split half),0.9,0.8,1.0\nR_pi,real (split half),0.8,0.7,0.9\n"
+)
+
+
+def _unblock(fifo: Path, after: float) -> None:
+    """Open ``fifo`` for writing after ``after`` s, so a reader waiting on it (the code
+    before issue 27) ends its wait and the test fails instead of hanging."""
+    import time
+
+    time.sleep(after)
+    try:
+        os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+    except OSError:  # nobody reads it: nobody waits
+        pass
+
+
+@pytest.mark.parametrize("damage", ["garbage", "no column", "not a number", "empty", "fifo"])
+def test_diagnose_reads_its_tables_back_safely(tmp_path, damage):
+    """The figure of ``diagnose`` reads back the CSVs it wrote: through safe_io (never a
+    wait on a FIFO), and a table that is not what was written is one line, no figure."""
+    import threading
+    import time
+    from types import SimpleNamespace
+
+    from biodream.diagnose import _figure
+    from biodream.safe_io import RunError
+
+    out = tmp_path / "diagnose"
+    out.mkdir()
+    (out / "alignment.csv").write_text(ALIGNMENT)
+    horizon = out / "horizon.csv"
+    if damage == "garbage":
+        horizon.write_bytes(b"\x00\xff" + bytes(range(1, 200)) * 20)
+    elif damage == "no column":
+        horizon.write_text(HORIZON.replace("rms_error", "rms"))
+    elif damage == "not a number":
+        horizon.write_text(HORIZON.replace("0.6", "abc"))
+    elif damage == "empty":
+        horizon.write_text("")
+    else:
+        os.mkfifo(horizon)
+        threading.Thread(target=_unblock, args=(horizon, 5.0), daemon=True).start()
+    cfg = SimpleNamespace(world="pong-ram", realizations=1)
+    t0 = time.monotonic()
+    with pytest.raises(RunError) as err:
+        _figure(out, cfg, "weights.safetensors")  # type: ignore[arg-type]
+    assert time.monotonic() - t0 < 3
+    assert "horizon.csv" in str(err.value) and "\n" not in str(err.value)
+    assert not (out / "diagnose.png").exists()
+
+
+def test_diagnose_figure_from_good_tables(tmp_path):
+    from types import SimpleNamespace
+
+    from biodream.diagnose import _figure
+
+    out = tmp_path / "diagnose"
+    out.mkdir()
+    (out / "horizon.csv").write_text(HORIZON)
+    (out / "alignment.csv").write_text(ALIGNMENT)
+    cfg = SimpleNamespace(world="pong-ram", realizations=1)
+    assert _figure(out, cfg, "weights.safetensors").is_file()  # type: ignore[arg-type]

@@ -38,7 +38,7 @@ from .config import Config
 from .phases import System, awake, dream
 from .recording import NullRecorder
 from .runs import RunError, read_config
-from .safe_io import ensure_dir, save_figure, write_text
+from .safe_io import ensure_dir, read_text, save_figure, write_text
 from .watch import trained_system
 from .worlds.base import IN_PLAY
 
@@ -420,22 +420,41 @@ def _write_alignment(out, G_real, G_dream, G_plan, n_boot, rng):
     return _write_rows(out / "alignment.csv", rows)
 
 
+def _read_rows(path: Path, text: tuple[str, ...], numbers: tuple[str, ...]) -> list[dict]:
+    """The rows of a CSV this module wrote, read back for the figure through
+    :mod:`biodream.safe_io` (a regular file only, bounded; never a wait on a FIFO). A file
+    that is not what was written (garbage, no rows, a missing column of ``text`` or
+    ``numbers``, a value in ``numbers`` that is not a number) is a one-line
+    :class:`RunError`."""
+    try:
+        rows = list(csv.DictReader(io.StringIO(read_text(path), newline="")))
+        if not rows:
+            raise ValueError("no rows")
+        for i, row in enumerate(rows, 2):
+            for col in (*text, *numbers):
+                if row.get(col) is None:
+                    raise ValueError(f"line {i} has no {col!r}")
+            for col in numbers:
+                float(row[col])
+    except (ValueError, csv.Error) as err:
+        raise RunError(f"{path}: not the table diagnose wrote ({err}); run it again") from None
+    return rows
+
+
 def _figure(out: Path, cfg: Config, source: str) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    with open(out / "horizon.csv") as f:
-        hz = list(csv.DictReader(f))
-    with open(out / "alignment.csv") as f:
-        al = list(csv.DictReader(f))
+    hz = _read_rows(out / "horizon.csv", ("variable",), ("k", "rms_error", "rms_persistence"))
+    al = _read_rows(out / "alignment.csv", ("update", "source"), ("cosine", "ci_low", "ci_high"))
     names = list(dict.fromkeys(r["variable"] for r in hz))
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
     ax = axes[0]
     for i, name in enumerate(names):
         rows = [r for r in hz if r["variable"] == name]
-        k = [int(r["k"]) for r in rows]
+        k = [float(r["k"]) for r in rows]
         ax.plot(k, [float(r["rms_error"]) for r in rows], color=f"C{i}", label=name)
         ax.plot(k, [float(r["rms_persistence"]) for r in rows], color=f"C{i}", ls=":")
     ax.set_xlabel("open-loop steps k")

@@ -35,8 +35,10 @@ from __future__ import annotations
 
 import argparse
 import copy
+import io
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -47,13 +49,16 @@ import torch
 from tqdm import tqdm
 
 from biodream.provenance import provenance
+from biodream.safe_io import save_figure, write_bytes, write_text
 from biodream.worlds.atari import FRAMESKIP, STICKY, act_frames, game_of, make_ale
 from biodream.worlds.base import World, WorldError
 from biodream.worlds.encoders import (
     ARCHS,
     CODE_ACTIVATIONS,
+    CONFIG_FILE,
     CONV_CHANNELS,
     CONV_POOLS,
+    WEIGHTS_FILE,
     AnyAutoencoder,
     Autoencoder,
     ConvAutoencoder,
@@ -318,6 +323,22 @@ def held_out_metrics(model: AnyAutoencoder, train: np.ndarray, test: np.ndarray)
     }
 
 
+OUT_FILES = (WEIGHTS_FILE, CONFIG_FILE, "metrics.json", "curve.png", "reconstructions.png")
+"""What :func:`encoder_train_main` writes into its ``out`` folder."""
+
+
+def check_encoder_out(out: Path) -> None:
+    """Refuse, in one line, an ``out`` that cannot take the encoder's files: a file, or a
+    folder holding a folder where one of them belongs (a planted link is no obstacle: it
+    is replaced, never written through)."""
+    if os.path.lexists(out) and not out.is_dir():
+        raise WorldError(f"--out {out}: a file, not a folder")
+    for name in OUT_FILES:
+        f = out / name
+        if os.path.isdir(f) and not os.path.islink(f):
+            raise WorldError(f"{f}: a folder where the encoder writes a file; remove it")
+
+
 # --------------------------------------------------------------------------- pictures
 
 
@@ -338,8 +359,10 @@ def save_curve(path: Path, history: dict[str, Any], base: float, title: str) -> 
     ax.set(xlabel="epoch", ylabel="MSE per pixel", yscale="log", title=title)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        save_figure(fig, path)
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -359,8 +382,9 @@ def save_strip(path: Path, model: AnyAutoencoder, frames: np.ndarray) -> Path:
         c = j * (W + gap)
         img[:H, c : c + W] = real[j]
         img[H + gap :, c : c + W] = rec[j]
-    Image.fromarray(img).save(path)
-    return path
+    buf = io.BytesIO()
+    Image.fromarray(img).save(buf, format="PNG")
+    return write_bytes(path, buf.getvalue())
 
 
 # --------------------------------------------------------------------------- provenance
@@ -421,6 +445,7 @@ def encoder_train_main(
         raise WorldError(f"held_out {held_out}: at least 1 frame is needed")
     if code_activation == "relu":
         print("note: a ReLU code can leave dead code units (--code-activation linear avoids it)")
+    check_encoder_out(Path(out))  # before the (long) training, not after it
     seeds = {"train": seed, "val": seed + VAL_SEED_OFFSET, "test": seed + TEST_SEED_OFFSET}
     origin = provenance()  # the code that runs: read before the (long) training
     start = load_encoder(init)[0] if init is not None else None
@@ -497,11 +522,13 @@ def encoder_train_main(
         **code_stats(model, data["train"]),
     }
     path = save_encoder(out, model, meta)
-    (path / "metrics.json").write_text(
+    write_text(
+        path / "metrics.json",
         json.dumps(
             {**recipe, "held_out": metrics, "history": history, "provenance": meta["provenance"]},
             indent=2,
-        )  # fmt: skip
+        ),  # fmt: skip
+        path,
     )
     title = f"Boxing encoder ({arch})" if game == "boxing" else f"{game} encoder ({arch})"
     save_curve(path / "curve.png", history, metrics["mean_frame_mse"], title)

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from biodream.safe_io import memory_limit
+from biodream.safe_io import ensure_dir, memory_limit, write_bytes, write_text
 from biodream.worlds.base import WorldError
 
 WEIGHTS_FILE = "encoder.safetensors"
@@ -412,15 +412,16 @@ class AutoencoderEncoder(Encoder):
 
 
 def save_encoder(path: str | Path, model: AnyAutoencoder, meta: dict[str, Any]) -> Path:
-    """Write ``path/encoder.safetensors`` + ``path/encoder.json``; returns the directory."""
-    from safetensors.torch import save_file
+    """Write ``path/encoder.safetensors`` + ``path/encoder.json``; returns the directory.
+    Through :mod:`biodream.safe_io`: each file replaced atomically, never written through a
+    link planted in its place."""
+    from safetensors.torch import save
 
-    out = Path(path)
-    out.mkdir(parents=True, exist_ok=True)
+    out = ensure_dir(Path(path))
     tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    save_file(tensors, str(out / WEIGHTS_FILE))
+    write_bytes(out / WEIGHTS_FILE, save(tensors), out)
     config = {"format": FORMAT_VERSION, "sizes": model.sizes(), "meta": meta}
-    (out / CONFIG_FILE).write_text(json.dumps(config, indent=2, sort_keys=True))
+    write_text(out / CONFIG_FILE, json.dumps(config, indent=2, sort_keys=True), out)
     return out
 
 
