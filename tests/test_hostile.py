@@ -25,8 +25,10 @@ import pytest
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
+from biodream.config import load_config
 from biodream.runs import lock_run, run_finished
-from biodream.scheduling import copy_run, finished_runs
+from biodream.safe_io import RunError
+from biodream.scheduling import copy_run, finished_runs, reuse_finished
 from biodream.training import _digest
 from biodream.worlds.gym_world import STATE_PICKLE
 
@@ -711,3 +713,43 @@ def test_reuse_copy_replaces_an_unfinished_run_whole(tmp_path, cartpole, stopped
         load_file(str(dst / "weights.safetensors"))["agent.W"].numpy(),
         load_file(str(src / "weights.safetensors"))["agent.W"].numpy(),
     )
+
+
+@pytest.mark.parametrize("kind", ["file", "folder", "run"])
+def test_a_reuse_copy_copies_no_link(tmp_path, cartpole, capsys, kind):
+    """Issue 27: a finished run of another panel that holds a link (to a file, to a folder,
+    or is itself one) is never copied, nor are its links: ``copy_run`` refuses it in one
+    line before making anything, and ``reproduce``'s reuse says so and trains instead."""
+    root = tmp_path / "runs"
+    src = root / "fig2c" / "dreaming"
+    target = tmp_path / "user"
+    if kind == "run":
+        elsewhere = tmp_path / "elsewhere"
+        shutil.copytree(cartpole, elsewhere)
+        src.parent.mkdir(parents=True)
+        src.symlink_to(elsewhere, target_is_directory=True)
+        bad = src
+    else:
+        shutil.copytree(cartpole, src)
+        if kind == "file":
+            target.write_text("mine\n")
+            bad = src / "notes.txt"
+            bad.symlink_to(target)
+        else:
+            target.mkdir()
+            (target / "x").write_text("mine\n")
+            bad = src / "records" / "more"
+            bad.parent.mkdir(exist_ok=True)
+            bad.symlink_to(target, target_is_directory=True)
+    assert set(finished_runs(root).values()) == {src}  # a finished run, links aside
+    dst = root / "fig3d" / "dreaming"
+    dst.parent.mkdir()
+    with pytest.raises(RunError, match="not a regular file or folder") as err:
+        copy_run(src, dst)
+    assert str(bad) in str(err.value) and "\n" not in str(err.value)
+    assert list(dst.parent.iterdir()) == []  # nothing made, no hidden leftover
+    cfg = load_config(str(src / "config.json"))
+    reuse_finished({"dreaming": cfg}, {"dreaming": dst}, finished_runs(root), progress=True)
+    note = capsys.readouterr().err
+    assert "not copied, trained here" in note and str(bad) in note
+    assert list(dst.parent.iterdir()) == []

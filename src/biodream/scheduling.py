@@ -13,6 +13,8 @@ import json
 import math
 import os
 import shutil
+import stat
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -21,7 +23,7 @@ from biodream import parallel
 from biodream.config import Config, load_config
 from biodream.panels import PANELS, ExperimentError
 from biodream.runs import LOCK, lock_run, run_finished
-from biodream.safe_io import write_text
+from biodream.safe_io import RunError, write_text
 
 # --------------------------------------------------------------------------- run directories
 
@@ -198,12 +200,21 @@ def copy_run(src: Path, dst: Path) -> None:
     config), noting where it came from in ``dst/REUSED``. Atomic: the copy is made in the
     hidden sibling ``.<dst>.copy-<pid>`` and renamed, so a kill leaves ``dst`` as it was
     (a rerun copies again and removes the leftovers of dead processes). ``dst`` is locked
-    while it is replaced."""
+    while it is replaced. Only folders and regular files are copied, none through a link:
+    a run holding a link (or a FIFO, a device) is refused with a :class:`RunError` naming
+    it, before anything is made (see :func:`unsafe_entry`)."""
     src, dst = Path(src), Path(dst)
+    bad = unsafe_entry(src)
+    if bad is not None:
+        raise RunError(f"{bad}: not a regular file or folder, in a run to copy; not copied")
     _remove_dead_copies(dst)
     tmp = dst.with_name(f".{dst.name}.copy-{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
-    shutil.copytree(src, tmp, symlinks=True, ignore=shutil.ignore_patterns(LOCK))
+    try:
+        _copy_tree(src, tmp)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     write_text(tmp / "REUSED", f"copied from {src.resolve()}\n")
     if not dst.exists():
         os.rename(tmp, dst)
@@ -216,6 +227,53 @@ def copy_run(src: Path, dst: Path) -> None:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)  # left only when dst could not be replaced
     shutil.rmtree(old, ignore_errors=True)
+
+
+def unsafe_entry(run_dir: Path) -> Path | None:
+    """The first path in ``run_dir`` (itself included) that is neither a real folder nor a
+    regular file (a link, a FIFO, a device, a socket), or None; the lock file is ignored."""
+    run_dir = Path(run_dir)
+    if not stat.S_ISDIR(os.lstat(run_dir).st_mode):
+        return run_dir
+    for entry in sorted(os.scandir(run_dir), key=lambda e: e.name):
+        if entry.name == LOCK:
+            continue
+        if entry.is_dir(follow_symlinks=False):
+            bad = unsafe_entry(Path(entry.path))
+            if bad is not None:
+                return bad
+        elif not entry.is_file(follow_symlinks=False):
+            return Path(entry.path)
+    return None
+
+
+_NOFOLLOW_READ = os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+_NEW_FILE = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+
+
+def _copy_tree(src: Path, dst: Path) -> None:
+    """Copy the folders and regular files of ``src`` into the new folder ``dst``, each file
+    opened without following a link and checked regular (a link planted after
+    :func:`unsafe_entry` looked is refused, never followed); the lock file is left out."""
+    os.mkdir(dst)
+    for entry in sorted(os.scandir(src), key=lambda e: e.name):
+        if entry.name == LOCK:
+            continue
+        s, d = Path(entry.path), dst / entry.name
+        if entry.is_dir(follow_symlinks=False):
+            _copy_tree(s, d)
+            continue
+        try:
+            fd = os.open(s, _NOFOLLOW_READ)
+        except OSError:
+            raise RunError(f"{s}: not a regular file, in a run to copy; not copied") from None
+        with os.fdopen(fd, "rb") as fin:
+            if not stat.S_ISREG(os.fstat(fin.fileno()).st_mode):
+                raise RunError(f"{s}: not a regular file, in a run to copy; not copied")
+            os.set_blocking(fin.fileno(), True)
+            with os.fdopen(os.open(d, _NEW_FILE, 0o644), "wb") as fout:
+                shutil.copyfileobj(fin, fout, 2**20)
+        shutil.copystat(s, d, follow_symlinks=False)
 
 
 def _remove_dead_copies(dst: Path) -> None:
@@ -239,6 +297,15 @@ def reuse_finished(
             continue  # a split run in progress: keep its layout
         if (d / "config.json").exists():
             _check_same(d, cfg, done=False)
+        bad = unsafe_entry(src)
+        if bad is not None:  # trained here instead: a run with links is never copied
+            print(
+                f"biodream: note: {label}: {src} has the same config but holds {bad}, not a "
+                "regular file or folder; not copied, trained here",
+                file=sys.stderr,
+                flush=True,
+            )
+            continue
         copy_run(src, d)
         if progress:
             print(f"{label}: same config as {src}, copied (not trained again)", flush=True)
