@@ -494,7 +494,13 @@ def test_bad_command_lines_are_refused_up_front(tmp_path, args):
 
 @pytest.mark.parametrize(
     "args",
-    [["--games", "0"], ["--preset", "nope"], ["--set", "bad=1"], ["--set", "agent.N=0"]],
+    [
+        ["--games", "0"],
+        ["--preset", "nope"],
+        ["--set", "bad=1"],
+        ["--set", "agent.N=0"],
+        ["--set", "world_options.nonsense=1"],
+    ],
 )
 def test_reproduce_makes_no_folder_for_a_bad_config(tmp_path, args):
     p = biodream("reproduce", "fig2c", "--preset", "debug", *args, "--out", tmp_path / "R")
@@ -662,3 +668,60 @@ def test_diagnose_figure_from_good_tables(tmp_path):
     (out / "alignment.csv").write_text(ALIGNMENT)
     cfg = SimpleNamespace(world="pong-ram", realizations=1)
     assert _figure(out, cfg, "weights.safetensors").is_file()  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- bench, sweep
+
+
+def _tree(d: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    "timing",
+    [
+        "{not json",
+        "[1, 2]",
+        json.dumps({"blocks": "x"}),
+        json.dumps({"blocks": [[0]]}),
+        json.dumps({"blocks": [[0, 1, "fast"]]}),
+        '{"blocks": [[0, 1, NaN]]}',
+        json.dumps({"blocks": [[0, 1, -3.0]]}),
+    ],
+)
+def test_bench_trend_on_a_malformed_timing_json(tmp_path, done, timing):
+    """A damaged timing.json: one line, exit 2, before anything is measured; the run
+    directory is as it was and no report is written."""
+    (done / "timing.json").write_text(timing)
+    before = _tree(done)
+    report = tmp_path / "trend.txt"
+    p = biodream("bench", "--trend", done, "--games", 1, "--out", report)
+    assert "timing.json: damaged" in one_line(p)
+    assert p.stdout == ""
+    assert _tree(done) == before and not report.exists()
+
+
+SWEEP = ["sweep", *RUN, "--games", 1, "--world", "pong-pixels"]
+
+
+@pytest.mark.parametrize(
+    "grid,needle",
+    [
+        ("world_options.dim=8,100000", "world_options.dim"),
+        ("phases.T=10,1000000000", "phases.T"),
+        ("games=1,0", "nothing to train"),
+        ("world=pong-pixels,nosuch", "unknown world"),
+        ("world_options.nonsense=3", "unknown option"),
+    ],
+)
+def test_a_bad_sweep_grid_leaves_nothing_behind(tmp_path, grid, needle):
+    """A grid point that training would refuse is refused before any folder is made: no
+    empty --out left behind, and in an existing --out nothing new."""
+    out = tmp_path / "sweep"
+    line = one_line(biodream(*SWEEP, "--grid", grid, "--out", out))
+    assert needle in line and "grid point" in line
+    assert not out.exists()
+    out.mkdir()
+    (out / "notes.txt").write_text("mine\n")
+    one_line(biodream(*SWEEP, "--grid", grid, "--out", out))
+    assert [p.name for p in out.iterdir()] == ["notes.txt"]

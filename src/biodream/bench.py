@@ -264,16 +264,35 @@ def run_bench(
 
 def live_trend(run_dir: Path) -> list[tuple[int, int, float]]:
     """(first game, games, seconds per game) of each stretch between checkpoints of a run,
-    from its ``timing.json`` (empty for runs made before it held ``blocks``)."""
+    from its ``timing.json`` (empty for runs made before it held ``blocks``, or without
+    the file). A ``timing.json`` that is not what training writes (not JSON, not an
+    object, a block that is not ``[first game, games, seconds, ...]`` of numbers, a
+    non-finite or negative time) is a one-line :class:`RunError`: never shown as an older
+    run's missing times, never a traceback."""
     from .safe_io import RunError, read_text
 
     path = Path(run_dir) / "timing.json"
+    if not os.path.lexists(path):
+        return []
     try:
-        blocks = json.loads(read_text(path)).get("blocks", [])
-        out = [(int(b[0]), int(b[1]), float(b[2]) / int(b[1])) for b in blocks if int(b[1]) > 0]
-    except (OSError, ValueError, TypeError, KeyError, IndexError, AttributeError, RunError):
-        return []  # for people only: a damaged file shows no live times
-    return [b for b in out if math.isfinite(b[2])]
+        data = json.loads(read_text(path))
+        if not isinstance(data, dict):
+            raise ValueError("not a JSON object")
+        blocks = data.get("blocks", [])
+        if not isinstance(blocks, list):
+            raise ValueError("'blocks' is not a list")
+        out = []
+        for i, b in enumerate(blocks):
+            if not isinstance(b, list) or len(b) < 3:
+                raise ValueError(f"block {i} is not [first game, games, seconds, ...]")
+            first, n, sec = int(b[0]), int(b[1]), float(b[2])
+            if first < 0 or n < 0 or not math.isfinite(sec) or sec < 0:
+                raise ValueError(f"block {i} holds {b[:3]!r}")
+            if n > 0:
+                out.append((first, n, sec / n))
+    except (ValueError, TypeError, OverflowError) as err:
+        raise RunError(f"{path}: damaged ({err}); the run itself is untouched") from None
+    return out
 
 
 def trend(run_dir: Path, games: int = 6, early: int = 100) -> dict[str, float]:

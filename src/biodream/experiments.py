@@ -31,6 +31,7 @@ from biodream.scheduling import (
     training_cost,
 )
 from biodream.training import check_sizes
+from biodream.worlds import check_world
 
 
 def run_panel(panel: Panel, out: Path, **options: Any) -> Path:
@@ -90,6 +91,7 @@ def run_panels(
             raise ExperimentError(f"{panel.name}: nothing to train (games is 0)")
         for c in configs.values():
             check_sizes(c)
+            check_world(c.world, c.world_options)
     with ExitStack() as locks:
         for _, out in panels:  # every panel folder locked before anything is written
             locks.enter_context(lock_panel(Path(out)))

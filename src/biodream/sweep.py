@@ -23,7 +23,7 @@ from typing import Any
 from biodream import parallel, stats
 from biodream.config import Config, ConfigError, known_keys, resolve
 from biodream.panels import ExperimentError
-from biodream.safe_io import write_text
+from biodream.safe_io import RunError, write_text
 from biodream.scheduling import plan_tasks
 
 
@@ -114,6 +114,21 @@ def sweep_configs(
     return configs
 
 
+def check_config(cfg: Config, where: str = "") -> None:
+    """What training would refuse, refused before anything is made: no game (or a
+    ``--record`` beyond the games), a size over the memory limit, an unknown world or
+    world option; one line, ``where`` first."""
+    from biodream.training import check_plan, check_sizes
+    from biodream.worlds import WorldError, check_world
+
+    try:
+        check_plan(cfg)
+        check_sizes(cfg)
+        check_world(cfg.world, cfg.world_options)
+    except (RunError, WorldError) as err:
+        raise type(err)(f"{where}{err}") from None
+
+
 def run_sweep(
     grid: dict[str, list[str]],
     out: Path,
@@ -131,6 +146,8 @@ def run_sweep(
     seed, device, dtype). Returns the summary table (:func:`summarize`)."""
     out = Path(out)
     configs = sweep_configs(grid, preset, overrides, **fields)
+    for point, cfg in configs.items():  # every point checked before any folder is made
+        check_config(cfg, f"grid point {point.name}: " if point.overrides else "")
     out.mkdir(parents=True, exist_ok=True)
     by_name = {p.name: cfg for p, cfg in configs.items()}
     tasks, skipped = plan_tasks(by_name, {name: out / name for name in by_name}, jobs)

@@ -13,7 +13,15 @@ from typing import Any
 
 from biodream.worlds.base import World, WorldError, WorldSpec
 
-__all__ = ["WORLDS", "World", "WorldError", "WorldSpec", "make_world", "world_options"]
+__all__ = [
+    "WORLDS",
+    "World",
+    "WorldError",
+    "WorldSpec",
+    "check_world",
+    "make_world",
+    "world_options",
+]
 
 WORLDS: dict[str, str] = {
     "pong-ram": "Pong, ξ = RAM bytes (ball x, opponent y, player y, ball y); 3 actions",
@@ -97,6 +105,16 @@ def _checked(name: str, options: dict[str, Any]) -> dict[str, Any]:
         if v is not None:  # None: the world's default
             out[k] = schema[k].check(name, k, v)
     return out
+
+
+def check_world(name: str, options: dict[str, Any]) -> None:
+    """Refuse an unknown world, an unknown option or a bad value, as :func:`make_world`
+    would, without making the world (nothing imported, nothing allocated): for checking
+    every config before anything is created."""
+    world_options(name)
+    if name.startswith("gym:") and not name[4:]:
+        raise WorldError("gym:<EnvId> needs an env id, e.g. gym:CartPole-v1")
+    _checked(name, options)
 
 
 def make_world(name: str, seed: int, **options: Any) -> World:
