@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 from collections.abc import Sequence
 from contextlib import AbstractContextManager, ExitStack
 from pathlib import Path
@@ -17,9 +18,16 @@ from typing import Any
 
 from biodream import figures, stats
 from biodream.config import Config
-from biodream.panels import ExperimentError, Panel, condition_config, condition_dirs, get_panel
+from biodream.panels import (
+    ExperimentError,
+    Panel,
+    condition_config,
+    condition_dirs,
+    get_panel,
+    slug,
+)
 from biodream.runs import RunError, being_written, checkpoint_games, read_config, run_finished
-from biodream.safe_io import ensure_dir, hold_lock, read_text, write_text
+from biodream.safe_io import ensure_dir, hold_lock, is_regular, read_text, write_text
 from biodream.scheduling import (
     copy_run,
     execute_tasks,
@@ -96,9 +104,117 @@ def run_panels(
         for _, out in panels:  # every panel folder locked before anything is written
             locks.enter_context(lock_panel(Path(out)))
         finished = finished_runs(shared_root) if shared_root is not None else {}
+        # a panel drawn from another panel's trained run (Fig 4B from Fig 4A's dreaming)
+        # trains nothing of its own (see draw_plan)
+        drawn = [draw_plan(p, Path(o), shared_root, panels, c) for (p, o), c in zip(
+            panels, all_configs, strict=True)]  # fmt: skip
+        all_configs = [{} if d else c for d, c in zip(drawn, all_configs, strict=True)]
         return _run_locked(
-            panels, all_configs, finished, jobs, progress, order, backend, address, tensorboard
+            panels, all_configs, finished, jobs, progress, order, backend, address, tensorboard,
+            [panel for (panel, _), d in zip(panels, drawn, strict=True) if d], shared_root,
+        )  # fmt: skip
+
+
+FROM_RUN = "FROM_RUN"
+"""In the condition folder of a panel drawn from another panel's trained run: which run."""
+
+
+def _source_run(panel: Panel, shared_root: Path) -> tuple[Path, Path | None]:
+    """The condition folder named by ``panel.extra["from_run"]`` (panel, condition) under
+    ``shared_root``, and the finished run there that holds realization 0 (itself or one of
+    its ``part<k>/``; of the panel's world, with dreams), or None."""
+    src_panel, label = panel.extra["from_run"]
+    base = Path(shared_root) / src_panel / slug(label)
+    runs = [base] if (base / "config.json").exists() else sorted(base.glob("part*/"))
+    for d in runs:
+        try:
+            cfg = read_config(d)
+        except RunError:
+            continue
+        if (
+            cfg.realization_offset == 0
+            and cfg.world == panel.world
+            and cfg.phases.n_dreams > 0
+            and run_finished(d)
+        ):
+            return base, d
+    return base, None
+
+
+def draw_plan(
+    panel: Panel,
+    out: Path,
+    shared_root: Path | None,
+    panels: Sequence[tuple[Panel, Path]],
+    configs: dict[str, Config],
+) -> bool:
+    """Whether ``panel`` (one with ``extra["from_run"]``, Fig 4B) is drawn from the trained
+    run it names instead of training its own: when that run, beside ``out`` under
+    ``shared_root``, is finished, or is trained in this same invocation (``panels``), and
+    ``out``'s condition folder holds no training of its own. Says which on stdout."""
+    if "from_run" not in panel.extra:
+        return False
+    src_panel, label = panel.extra["from_run"]
+    what = f"{src_panel} {label!r}"
+    d = next(iter(condition_dirs(panel, out).values()))
+    cfg = next(iter(configs.values()))
+    own = f"trains its own ({cfg.realizations} x {cfg.games} games)"
+    if is_regular(d / FROM_RUN):
+        print(f"{panel.name}: drawn from a trained {what} run before ({d / FROM_RUN}); kept")
+        return True
+    if shared_root is None:
+        print(f"{panel.name}: --no-reuse: {own}, not drawn from a trained {what} run")
+        return False
+    base, src = _source_run(panel, shared_root)
+    later = src is None and any(
+        p.name == src_panel and label in p.conditions and condition_dirs(p, o)[label] == base
+        for p, o in panels
+    )
+    if src is None and not later:
+        print(f"{panel.name}: no finished {what} run in {base}; {own}")
+        return False
+    if stats.run_parts(d):
+        print(f"{panel.name}: {d} holds a training of its own, kept (remove it to draw "
+              f"from {base}); {own}")  # fmt: skip
+        return False
+    when = " once it is trained here" if later else ""
+    print(
+        f"{panel.name}: drawn from the trained {what} run {src or base}{when} (realization "
+        "0: one new game and its dream, nothing learning); not trained"
+    )
+    return True
+
+
+def draw_from_run(panel: Panel, out: Path, shared_root: Path) -> Path:
+    """The condition folder of a panel drawn from a trained run (:func:`draw_plan`): one
+    new game and its dream of the run's realization 0 recorded there
+    (:func:`biodream.watch.record_watch`), with ``FROM_RUN`` naming the run. Made in a
+    hidden sibling and renamed, so a kill leaves nothing half made; kept when done."""
+    from biodream.scheduling import remove_dead_copies
+    from biodream.watch import record_watch
+
+    d = next(iter(condition_dirs(panel, out).values()))
+    if is_regular(d / FROM_RUN):
+        return d
+    base, src = _source_run(panel, shared_root)
+    if src is None:
+        raise ExperimentError(f"{panel.name}: {base} holds no finished run to draw from")
+    remove_dead_copies(d)
+    tmp = d.with_name(f".{d.name}.copy-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        ensure_dir(tmp, out)
+        game = record_watch(src, tmp, out)
+        write_text(
+            tmp / FROM_RUN,
+            f"drawn from {src.resolve()}: realization 0's trained networks, one new game "
+            f"({game}) and its dream, nothing learning (biodream.watch.record_watch)\n",
+            out,
         )
+        os.rename(tmp, d)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return d
 
 
 PANEL_LOCK = ".reproduce.lock"
@@ -127,6 +243,8 @@ def _run_locked(
     backend: str,
     address: str | None,
     tensorboard: Path | None,
+    drawn: Sequence[Panel] = (),
+    shared_root: Path | None = None,
 ) -> list[Path]:
     plans = []
     for (panel, out), configs in zip(panels, all_configs, strict=True):
@@ -149,7 +267,7 @@ def _run_locked(
             else:
                 first[run_key(cfg)] = d
                 tasks.append((cfg, d))
-        if progress:
+        if progress and panel not in drawn:  # a drawn panel said what it is drawn from
             shared = f", {n_shared} shared with a panel above" if n_shared else ""
             print(
                 f"{panel.name}: {len(todo) - n_shared} training run(s){shared}, "
@@ -162,6 +280,8 @@ def _run_locked(
     for src, dst in copies:
         copy_run(src, dst)
     for panel, out in panels:
+        if panel in drawn and shared_root is not None:
+            draw_from_run(panel, Path(out), shared_root)
         redraw(panel, out)
     return [Path(out) for _, out in panels]
 
@@ -195,6 +315,10 @@ def panel_status(panel: Panel, out: Path) -> list[dict[str, Any]]:
     unknown)."""
     rows = []
     for label, cond in condition_dirs(panel, Path(out)).items():
+        if is_regular(cond / FROM_RUN):  # drawn from another panel's run: nothing trains
+            rows.append({"condition": label, "run": cond, "state": "drawn", "games": 0,
+                         "of": 0, "seconds": 0.0, "left": 0.0})  # fmt: skip
+            continue
         runs = [cond] if (cond / "config.json").exists() else sorted(cond.glob("part*/"))
         runs = [d for d in runs if (d / "config.json").exists()]
         if not runs:
@@ -254,11 +378,13 @@ def format_status(panel: Panel, out: Path, rows: list[dict[str, Any]]) -> str:
             f"  {r['condition']:{w}s}  {r['state']:11s}  {games:>11s}  "
             f"{h(r['seconds']):>8s}  {h(r['left'])}"
         )
+    if any(r["state"] == "drawn" for r in rows):
+        lines.append(f"  drawn: from another panel's trained run (its {FROM_RUN} says which)")
     if any(r["state"] == "data only" for r in rows):
         lines.append(
             "  data only: every game in metrics.csv, no checkpoint or weights (committed data)"
         )
-    left = [r["left"] for r in rows if r["state"] not in ("done", "data only")]
+    left = [r["left"] for r in rows if r["state"] not in ("done", "data only", "drawn")]
     if left:
         unknown = sum(x is None for x in left)
         lines.append(

@@ -478,6 +478,7 @@ PANELS: dict[str, Panel] = {
             "dream_frames",
             "dreams resemble Boxing",
             n_frames=3,
+            from_run=("fig4a", "dreaming"),  # drawn from its trained run where there is one
         ),
     ]
 }

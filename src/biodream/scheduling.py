@@ -207,7 +207,7 @@ def copy_run(src: Path, dst: Path) -> None:
     bad = unsafe_entry(src)
     if bad is not None:
         raise RunError(f"{bad}: not a regular file or folder, in a run to copy; not copied")
-    _remove_dead_copies(dst)
+    remove_dead_copies(dst)
     tmp = dst.with_name(f".{dst.name}.copy-{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
     try:
@@ -276,7 +276,7 @@ def _copy_tree(src: Path, dst: Path) -> None:
         shutil.copystat(s, d, follow_symlinks=False)
 
 
-def _remove_dead_copies(dst: Path) -> None:
+def remove_dead_copies(dst: Path) -> None:
     """Leftovers of :func:`copy_run` in processes that died (killed mid-copy)."""
     for p in dst.parent.glob(f".{dst.name}.*-*"):
         kind, _, pid = p.name[len(dst.name) + 2 :].partition("-")

@@ -20,7 +20,7 @@ from .networks import STATE_TENSORS
 from .phases import System, awake, dream
 from .recording import Recorder
 from .runs import RunError, read_config
-from .safe_io import ensure_dir, save_figure, write_bytes, write_with
+from .safe_io import ensure_dir, save_figure, write_bytes, write_text, write_with
 from .training import build_system, check_sizes, copy_exact
 from .verified import trained_tensors
 from .worlds import make_world
@@ -110,6 +110,57 @@ def agent_frames(run_dir: Path | str, n_frames: int, seed: int) -> np.ndarray:
     return np.stack(out[:n_frames])
 
 
+def watch_config(cfg: Config, realization: int) -> Config:
+    """The config one realization of a trained run is watched with: one realization,
+    nothing learns, no plans; the run's own dream start, a random one made the real game's
+    start (so the real and the dreamed frames begin alike)."""
+    one = cfg.model_copy(
+        update={"realizations": 1, "realization_offset": realization, "record": []}
+    )
+    dream_init = "start" if one.phases.dream_init == "random" else one.phases.dream_init
+    return one.model_copy(
+        update={
+            "agent": one.agent.model_copy(
+                update={
+                    "learn_awake": False,
+                    "learn_dream": False,
+                    "start_learn": 0,
+                    "update_every_episode": False,
+                }
+            ),
+            "model": one.model.model_copy(update={"freeze_after": 0}),
+            "phases": one.phases.model_copy(update={"dream_init": dream_init, "n_fut": 0}),
+        }
+    )
+
+
+def record_watch(run_dir: Path, out: Path, root: Path, realization: int = 0) -> int:
+    """One new real game G (G = the run's games) and its dream, played by the trained
+    networks of ``run_dir``'s realization ``realization`` with nothing learning (as
+    ``biodream dream`` plays them), saved as a training saves a recorded game:
+    ``out/records/game_<G>.npz`` and ``dream_<G>.npz``, with ``out/config.json`` (the
+    config they were played with, :func:`watch_config`). Every file through
+    :mod:`biodream.safe_io`, folders checked from ``root``. Returns G."""
+    run_dir, out = Path(run_dir), Path(out)
+    cfg = read_config(run_dir)
+    lo = cfg.realization_offset
+    if not 0 <= realization - lo < cfg.realizations:
+        raise RunError(
+            f"realization {realization} not in {run_dir} ({lo}..{lo + cfg.realizations - 1})"
+        )
+    one = watch_config(cfg, realization)
+    system, _ = trained_system(run_dir, one, realization - lo)
+    game = cfg.games
+    real, imagined = Recorder(), Recorder()
+    awake(system, game, real)
+    dream(system, game, 0, imagined)
+    ensure_dir(out / "records", root)
+    real.save(out / "records" / f"game_{game}.npz", root)
+    imagined.save(out / "records" / f"dream_{game}.npz", root)
+    write_text(out / "config.json", one.to_json() + "\n", root)
+    return game
+
+
 def watch_dream(
     run_dir: Path,
     out: Path | None = None,
@@ -133,26 +184,7 @@ def watch_dream(
         n = max(1, min(frames, steps))
         if not 0 <= from_step <= steps - n:
             raise RunError(f"--from-step {from_step}: the strip needs steps up to {steps - n}")
-    one = cfg.model_copy(
-        update={"realizations": 1, "realization_offset": realization, "record": []}
-    )
-    # watch only: nothing learns; the run's own dream start, a random one made the real
-    # game's start (so the two rows begin alike)
-    dream_init = "start" if one.phases.dream_init == "random" else one.phases.dream_init
-    one = one.model_copy(
-        update={
-            "agent": one.agent.model_copy(
-                update={
-                    "learn_awake": False,
-                    "learn_dream": False,
-                    "start_learn": 0,
-                    "update_every_episode": False,
-                }
-            ),
-            "model": one.model.model_copy(update={"freeze_after": 0}),
-            "phases": one.phases.model_copy(update={"dream_init": dream_init, "n_fut": 0}),
-        }
-    )
+    one = watch_config(cfg, realization)
     system, source = trained_system(run_dir, one, b)
     real, imagined = Recorder(), Recorder()
     awake(system, cfg.games, real)
