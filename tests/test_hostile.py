@@ -366,6 +366,18 @@ def test_a_second_reproduce_of_one_panel_folder_is_refused(tmp_path):
         assert (out / ".reproduce.lock").read_text() == f"{os.getpid()}\n"
 
 
+def test_two_panels_in_one_folder_take_its_lock_once(tmp_path):
+    """Inspection panels may share a folder: one reproduce of both locks it once (a second
+    flock of the same file in the same process would refuse the process itself)."""
+    from biodream.experiments import run_panels
+    from biodream.panels import PANELS
+
+    out = tmp_path / "inspection"
+    both = [(PANELS["fig1d"], out), (PANELS["fig2a"], out)]
+    run_panels(both, None, games=2, preset="debug", progress=False)
+    assert (out / "fig1d.png").is_file() and (out / "fig2a.png").is_file()
+
+
 def test_a_planted_panel_lock_link_is_refused(tmp_path):
     out = tmp_path / "fig2c"
     out.mkdir()

@@ -101,8 +101,9 @@ def run_panels(
             check_sizes(c)
             check_world(c.world, c.world_options)
     with ExitStack() as locks:
-        for _, out in panels:  # every panel folder locked before anything is written
-            locks.enter_context(lock_panel(Path(out)))
+        folders = {os.path.realpath(out): Path(out) for _, out in panels}  # one lock each
+        for out in folders.values():  # every panel folder locked before anything is written
+            locks.enter_context(lock_panel(out))
         finished = finished_runs(shared_root) if shared_root is not None else {}
         # a panel drawn from another panel's trained run (Fig 4B from Fig 4A's dreaming)
         # trains nothing of its own (see draw_plan)
