@@ -25,8 +25,10 @@ import pytest
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
+from biodream.config import load_config
 from biodream.runs import lock_run, run_finished
-from biodream.scheduling import copy_run, finished_runs
+from biodream.safe_io import RunError
+from biodream.scheduling import copy_run, finished_runs, reuse_finished
 from biodream.training import _digest
 from biodream.worlds.gym_world import STATE_PICKLE
 
@@ -329,6 +331,66 @@ def test_two_trainings_at_once(tmp_path):
     assert rows(d) == games_done(d) * B  # the first one's rows only, each once
 
 
+_HOLDER = """
+import fcntl, os, sys, time
+os.makedirs(sys.argv[1], exist_ok=True)
+fd = os.open(os.path.join(sys.argv[1], ".reproduce.lock"), os.O_RDWR | os.O_CREAT)
+fcntl.flock(fd, fcntl.LOCK_EX)
+os.write(fd, f"{os.getpid()}\\n".encode())
+print("held", flush=True)
+time.sleep(600)
+"""
+
+
+def test_a_second_reproduce_of_one_panel_folder_is_refused(tmp_path):
+    """Issue 27: two `reproduce` of one panel folder cannot split its conditions between
+    them: while a process holds the panel's lock, a second is refused in one line before
+    it writes anything; the lock is free again once its holder is killed."""
+    out = tmp_path / "fig2c"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", _HOLDER, str(out)], stdout=subprocess.PIPE, text=True, env=ENV
+    )
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        args = ["--preset", "debug", "-B", 1, "--games", 1, "--jobs", 1, "--no-progress"]
+        line = one_line(biodream("reproduce", "fig2c", *args, "--out", out))
+        assert "another `biodream reproduce` is running on this panel folder" in line
+        assert f"pid {holder.pid}" in line
+        assert [p.name for p in out.iterdir()] == [".reproduce.lock"]  # nothing made
+    finally:
+        holder.kill()
+        holder.wait()
+    from biodream.experiments import lock_panel
+
+    with lock_panel(out):  # the kernel freed it with its holder
+        assert (out / ".reproduce.lock").read_text() == f"{os.getpid()}\n"
+
+
+def test_two_panels_in_one_folder_take_its_lock_once(tmp_path):
+    """Inspection panels may share a folder: one reproduce of both locks it once (a second
+    flock of the same file in the same process would refuse the process itself)."""
+    from biodream.experiments import run_panels
+    from biodream.panels import PANELS
+
+    out = tmp_path / "inspection"
+    both = [(PANELS["fig1d"], out), (PANELS["fig2a"], out)]
+    run_panels(both, None, games=2, preset="debug", progress=False)
+    assert (out / "fig1d.png").is_file() and (out / "fig2a.png").is_file()
+
+
+def test_a_planted_panel_lock_link_is_refused(tmp_path):
+    out = tmp_path / "fig2c"
+    out.mkdir()
+    target = tmp_path / "user-file"
+    target.write_text("mine\n")
+    (out / ".reproduce.lock").symlink_to(target)
+    args = ["--preset", "debug", "-B", 1, "--games", 1, "--jobs", 1, "--no-progress"]
+    line = one_line(biodream("reproduce", "fig2c", *args, "--out", out))
+    assert "a link, not a lock file" in line
+    assert target.read_text() == "mine\n"
+    assert sorted(p.name for p in out.iterdir()) == [".reproduce.lock"]
+
+
 # --------------------------------------------------------------------------- metrics.csv
 
 
@@ -553,6 +615,43 @@ def test_reproduce_killed_leaves_no_worker_training(tmp_path):
             pass
 
 
+def _marked(mark: str) -> set[int]:
+    """Live processes (not zombies) whose environment holds ``mark``."""
+    found = set()
+    for env in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if mark.encode() in env.read_bytes():
+                found.add(int(env.parent.name))
+        except OSError:
+            continue
+    return _alive(found)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_reproduce_killed_during_start_up_leaves_no_process(tmp_path):
+    """Issue 27: ``kill -9`` of ``reproduce`` while its workers start (before they import
+    torch: seconds on a loaded machine) leaves no worker and no forkserver a few seconds
+    later (each one used to live until its start-up ended, up to 10 s under load)."""
+    mark = f"biodream-test-{os.getpid()}-{time.monotonic_ns()}"
+    out = tmp_path / "fig2c"
+    args = ["reproduce", "fig2c", "--preset", "debug", "-B", 1, "--games", 2000, "--jobs", 2]
+    p = subprocess.Popen(
+        [*BIODREAM, *map(str, args), "--no-reuse", "--no-progress", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=dict(ENV, BIODREAM_TEST_MARK=mark),
+    )
+    wait_for(p, lambda: bool(_descendants_below(p.pid)))  # a worker forked, starting up
+    assert p.poll() is None
+    p.kill()
+    p.wait(timeout=30)
+    t0 = time.monotonic()
+    while _marked(mark) and time.monotonic() - t0 < 3:
+        time.sleep(0.05)
+    assert not _marked(mark), "processes of reproduce outlived it by 3 s"
+    assert all(rows(d) <= 0 for d in _training(out))  # killed before any game
+
+
 def test_reproduce_sigterm_stops_workers_after_their_game(tmp_path):
     out = tmp_path / "fig2c"
     p = _reproduce(out)
@@ -626,3 +725,43 @@ def test_reuse_copy_replaces_an_unfinished_run_whole(tmp_path, cartpole, stopped
         load_file(str(dst / "weights.safetensors"))["agent.W"].numpy(),
         load_file(str(src / "weights.safetensors"))["agent.W"].numpy(),
     )
+
+
+@pytest.mark.parametrize("kind", ["file", "folder", "run"])
+def test_a_reuse_copy_copies_no_link(tmp_path, cartpole, capsys, kind):
+    """Issue 27: a finished run of another panel that holds a link (to a file, to a folder,
+    or is itself one) is never copied, nor are its links: ``copy_run`` refuses it in one
+    line before making anything, and ``reproduce``'s reuse says so and trains instead."""
+    root = tmp_path / "runs"
+    src = root / "fig2c" / "dreaming"
+    target = tmp_path / "user"
+    if kind == "run":
+        elsewhere = tmp_path / "elsewhere"
+        shutil.copytree(cartpole, elsewhere)
+        src.parent.mkdir(parents=True)
+        src.symlink_to(elsewhere, target_is_directory=True)
+        bad = src
+    else:
+        shutil.copytree(cartpole, src)
+        if kind == "file":
+            target.write_text("mine\n")
+            bad = src / "notes.txt"
+            bad.symlink_to(target)
+        else:
+            target.mkdir()
+            (target / "x").write_text("mine\n")
+            bad = src / "records" / "more"
+            bad.parent.mkdir(exist_ok=True)
+            bad.symlink_to(target, target_is_directory=True)
+    assert set(finished_runs(root).values()) == {src}  # a finished run, links aside
+    dst = root / "fig3d" / "dreaming"
+    dst.parent.mkdir()
+    with pytest.raises(RunError, match="not a regular file or folder") as err:
+        copy_run(src, dst)
+    assert str(bad) in str(err.value) and "\n" not in str(err.value)
+    assert list(dst.parent.iterdir()) == []  # nothing made, no hidden leftover
+    cfg = load_config(str(src / "config.json"))
+    reuse_finished({"dreaming": cfg}, {"dreaming": dst}, finished_runs(root), progress=True)
+    note = capsys.readouterr().err
+    assert "not copied, trained here" in note and str(bad) in note
+    assert list(dst.parent.iterdir()) == []
