@@ -114,3 +114,17 @@ def test_the_learner_sweep_runs_at_tiny_size(tmp_path):
     for d in condition_dirs(one, tmp_path).values():
         assert (d / "DONE").exists()
     assert (tmp_path / "learner-sweep-grid.png").exists()
+
+
+def test_only_takes_labels_with_commas():
+    """--only splits at commas; a label with commas of its own is put back together."""
+    from biodream.cli import _names
+    from biodream.panels import PANELS, select_conditions
+
+    p = PANELS["ceiling-screening"]
+    text = "10 short dreams of 5,ceiling: emulator dynamics, true reward"
+    (kept,) = select_conditions([p], _names(text))
+    assert list(kept.conditions) == [
+        "10 short dreams of 5",
+        "ceiling: emulator dynamics, true reward",
+    ]

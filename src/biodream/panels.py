@@ -537,6 +537,7 @@ def select_conditions(
     ``skip`` (labels or their slugs); a panel left without conditions is dropped. A name
     that matches no condition of any panel raises :class:`ExperimentError`."""
     known = {n for p in panels for label in p.conditions for n in (label, slug(label))}
+    only, skip = _rejoin(only, known), _rejoin(skip, known)
     unknown = [n for n in [*only, *skip] if n not in known]
     if unknown:
         valid = ", ".join(dict.fromkeys(slug(lb) for p in panels for lb in p.conditions))
@@ -551,6 +552,20 @@ def select_conditions(
         conditions = {k: v for k, v in p.conditions.items() if keep(k)}
         if conditions:
             out.append(p if conditions == p.conditions else replace(p, conditions=conditions))
+    return out
+
+
+def _rejoin(names: Sequence[str], known: set[str]) -> list[str]:
+    """Names split at commas, put back together where a label has commas of its own
+    (``"ceiling: emulator dynamics, true reward"``): the longest run of consecutive pieces
+    that joins into a known label, else the piece alone."""
+    out, i = [], 0
+    while i < len(names):
+        for j in range(len(names), i, -1):
+            if ", ".join(names[i:j]) in known or j == i + 1:
+                out.append(", ".join(names[i:j]))
+                i = j
+                break
     return out
 
 
