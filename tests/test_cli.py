@@ -230,6 +230,9 @@ def test_params_and_worlds_list():
     assert p.returncode == 0 and "model.lr_W" in p.stdout and "paper" in p.stdout
     w = run("worlds")
     assert w.returncode == 0 and "pong-ram" in w.stdout
+    pr = run("presets")
+    assert pr.returncode == 0 and "authors (default)" in pr.stdout
+    assert "NOT reproduced" in pr.stdout and "mismatch" in pr.stdout  # dynapse says what it lacks
 
 
 def test_dream_command_writes_strip_and_gif(tmp_path):

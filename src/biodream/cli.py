@@ -12,6 +12,7 @@ import functools
 import json
 import os
 import sys
+import textwrap
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -628,6 +629,10 @@ def _worlds_parser(sub) -> None:
     _command(sub, "worlds", "list the worlds")
 
 
+def _presets_parser(sub) -> None:
+    _command(sub, "presets", "list the presets: what each follows and what it leaves out")
+
+
 def _export_parser(sub) -> None:
     x = _command(
         sub,
@@ -670,6 +675,7 @@ _PARSERS = (
     _encoder_parser,
     _params_parser,
     _worlds_parser,
+    _presets_parser,
     _export_parser,
     _stats_parser,
 )
@@ -829,6 +835,14 @@ def cmd_params(a: argparse.Namespace) -> int:
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head) - 1)]
     for r in [head, *rows]:
         print("  ".join(c.ljust(w) for c, w in zip(r[:-1], widths, strict=False)) + "  " + r[-1])
+    return 0
+
+
+def cmd_presets(a: argparse.Namespace) -> int:
+    for name, text in C.PRESET_NOTES.items():
+        default = " (default)" if name == C.DEFAULT_PRESET else ""
+        print(f"{name}{default}\n" + textwrap.fill(text, 96, initial_indent="  ",
+                                                     subsequent_indent="  "))  # fmt: skip
     return 0
 
 
@@ -1157,6 +1171,7 @@ COMMANDS = {
     "train": cmd_train,
     "params": cmd_params,
     "worlds": cmd_worlds,
+    "presets": cmd_presets,
     "reproduce": cmd_reproduce,
     "sweep": cmd_sweep,
     "figure": cmd_figure,

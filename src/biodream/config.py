@@ -475,19 +475,22 @@ _DYNAPSE: dict[str, Any] = {
         "dream_clip": False,
     },
 }
-"""The DYNAP-SE follow-up's protocol (Blakowski et al. 2024; docs/anchors/dynapse-protocol.md,
+_DYNAPSE_NOTE = """
+The DYNAP-SE follow-up's protocol (Blakowski et al. 2024; docs/anchors/dynapse-protocol.md,
 issue 26 §2), off-chip: no recurrence, only the readouts R^π, R^ξ, R^r learn; 40 place cells
 (10 per RAM variable, its centres and width on raw bytes, peak 139.6) quantized to its
 generators' 33 Hz levels; fixed sparse positive input weights (8 contacts in parts of 1-4),
 one draw per condition; 18 LIF steps per env step with the readout on the window's spike
-counts (τ_ro = 2 env steps); an action-blind model; logits clipped at 50; the policy's Adam
-at 0.004, no α_rout step, every optimizer's lr × 0.99 per 10,000 of its steps; an update
-after every game from game 0 on and after every dream, evidence from the 52nd game; games
-and dreams from a reset + 18 NOOPs that no network sees; one 50-step dream per game,
-traces reset, no clip. NOT reproduced: the chip's analog neuron and synapse dynamics (a LIF
-stand-in, τ_m 10 ms, h -8, w_res 100, in_w calibrated for a few spikes per window), its
-device mismatch and noise, its generators' regular spike trains (held analog input
-instead), the dreaming agent's longer count window, and its connectivity draws."""
+counts (τ_ro = 2 env steps); an action-blind model; logits clipped at 50; the policy's Adam at
+0.004, no α_rout step, every optimizer's lr × 0.99 per 10,000 of its steps; an update after
+every game from game 1 on (the follow-up's from game 0: Adam's t one less) and after every
+dream, evidence from the 52nd game; games and dreams from a reset + 18 NOOPs that no network
+sees; one 50-step dream per game, traces reset, no clip. NOT reproduced: the chip's analog
+neuron and synapse dynamics (a LIF stand-in, τ_m 10 ms, h -8, w_res 100, in_w calibrated for a
+few spikes per window), its device mismatch and noise, its generators' regular spike trains
+(held analog input instead), the dreaming agent's longer count window, and its connectivity
+draws."""
+"""What ``dynapse`` follows and what it leaves out (``biodream presets``)."""
 
 _DEBUG: dict[str, Any] = {
     "games": 4,
@@ -504,6 +507,15 @@ PRESETS: dict[str, dict[str, Any]] = {
     "debug": _DEBUG,
 }
 DEFAULT_PRESET = "authors"
+PRESET_NOTES: dict[str, str] = {
+    "authors": "The values of the authors' code (SPEC §8), their dream (SPEC §6a) and their "
+    "optimizer bookkeeping (SPEC §6b).",
+    "paper": "The values printed in the paper, the rest from the authors' code, and the "
+    "paper's dream (SPEC §6).",
+    "dynapse": " ".join(_DYNAPSE_NOTE.split()),
+    "debug": "Tiny networks and games, for smoke tests.",
+}
+"""One paragraph per preset (``biodream presets``)."""
 
 
 def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
