@@ -144,3 +144,27 @@ def test_a_pooled_conv_encoder_sees_only_block_means_and_decodes_at_full_size(tm
     assert load_encoder(tmp_path / "u")[0].pool == 1 and cfg["sizes"]["pool"] == 2
     with pytest.raises(ValueError, match="pool"):
         ConvAutoencoder(shape, 3, (2, 2, 2, 2), pool=3)
+
+
+def test_an_encoder_file_cannot_make_biodream_allocate_what_it_likes(tmp_path, blob_conv):
+    """load_encoder sizes the model its config describes before building it, and reads the
+    weights through safe_io: huge sizes or a FIFO for the weights are one-line WorldErrors."""
+    import json
+    import os
+
+    from biodream.worlds.base import WorldError
+    from biodream.worlds.encoders import CONFIG_FILE, WEIGHTS_FILE, load_encoder, save_encoder
+
+    d = tmp_path / "enc"
+    save_encoder(d, blob_conv[0], {})
+    load_encoder(d)  # the saved one loads
+    cfg = json.loads((d / CONFIG_FILE).read_text())
+    big = dict(cfg, sizes={"arch": "paper", "n_in": 10**7, "hidden": [10**6], "code": 8})
+    (d / CONFIG_FILE).write_text(json.dumps(big))
+    with pytest.raises(WorldError, match="bytes \\(limit"):
+        load_encoder(d)
+    (d / CONFIG_FILE).write_text(json.dumps(cfg))
+    (d / WEIGHTS_FILE).unlink()
+    os.mkfifo(d / WEIGHTS_FILE)
+    with pytest.raises(WorldError):
+        load_encoder(d)  # refused at once, never waited on

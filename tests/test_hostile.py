@@ -334,7 +334,7 @@ def test_two_trainings_at_once(tmp_path):
 _HOLDER = """
 import fcntl, os, sys, time
 os.makedirs(sys.argv[1], exist_ok=True)
-fd = os.open(os.path.join(sys.argv[1], ".reproduce.lock"), os.O_RDWR | os.O_CREAT)
+fd = os.open(os.path.join(sys.argv[1], sys.argv[2]), os.O_RDWR | os.O_CREAT)
 fcntl.flock(fd, fcntl.LOCK_EX)
 os.write(fd, f"{os.getpid()}\\n".encode())
 print("held", flush=True)
@@ -348,8 +348,9 @@ def test_a_second_reproduce_of_one_panel_folder_is_refused(tmp_path):
     it writes anything; the lock is free again once its holder is killed."""
     out = tmp_path / "fig2c"
     holder = subprocess.Popen(
-        [sys.executable, "-c", _HOLDER, str(out)], stdout=subprocess.PIPE, text=True, env=ENV
-    )
+        [sys.executable, "-c", _HOLDER, str(out), ".reproduce.lock"],
+        stdout=subprocess.PIPE, text=True, env=ENV,
+    )  # fmt: skip
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
         args = ["--preset", "debug", "-B", 1, "--games", 1, "--jobs", 1, "--no-progress"]
@@ -364,6 +365,26 @@ def test_a_second_reproduce_of_one_panel_folder_is_refused(tmp_path):
 
     with lock_panel(out):  # the kernel freed it with its holder
         assert (out / ".reproduce.lock").read_text() == f"{os.getpid()}\n"
+
+
+def test_a_second_sweep_of_one_folder_is_refused(tmp_path):
+    """Two `sweep` into one --out cannot split its points: while a process holds the
+    sweep's lock, a second is refused in one line and trains nothing."""
+    out = tmp_path / "sweep"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", _HOLDER, str(out), ".sweep.lock"],
+        stdout=subprocess.PIPE, text=True, env=ENV,
+    )  # fmt: skip
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        args = ["--preset", "debug", "--games", 1, "--jobs", 1, "--no-progress"]
+        line = one_line(biodream("sweep", "--grid", "seed=0,1", *args, "--out", out))
+        assert "another `biodream sweep` is running on this folder" in line
+        assert f"pid {holder.pid}" in line
+        assert [p.name for p in out.iterdir()] == [".sweep.lock"]  # nothing trained
+    finally:
+        holder.kill()
+        holder.wait()
 
 
 def test_two_panels_in_one_folder_take_its_lock_once(tmp_path):

@@ -23,7 +23,7 @@ from typing import Any
 from biodream import parallel, stats
 from biodream.config import Config, ConfigError, known_keys, resolve
 from biodream.panels import ExperimentError
-from biodream.safe_io import RunError, write_text
+from biodream.safe_io import RunError, ensure_dir, hold_lock, write_text
 from biodream.scheduling import plan_tasks
 
 
@@ -129,6 +129,10 @@ def check_config(cfg: Config, where: str = "") -> None:
         raise type(err)(f"{where}{err}") from None
 
 
+SWEEP_LOCK = ".sweep.lock"
+"""Held in a sweep's folder while it trains (freed when the process dies)."""
+
+
 def run_sweep(
     grid: dict[str, list[str]],
     out: Path,
@@ -148,20 +152,22 @@ def run_sweep(
     configs = sweep_configs(grid, preset, overrides, **fields)
     for point, cfg in configs.items():  # every point checked before any folder is made
         check_config(cfg, f"grid point {point.name}: " if point.overrides else "")
-    out.mkdir(parents=True, exist_ok=True)
-    by_name = {p.name: cfg for p, cfg in configs.items()}
-    tasks, skipped = plan_tasks(by_name, {name: out / name for name in by_name}, jobs)
-    if progress:
-        print(
-            f"sweep: {len(configs)} point(s), {len(tasks)} training run(s), "
-            f"{skipped} point(s) already done",
-            flush=True,
-        )
-    try:
-        parallel.run_tasks(tasks, jobs, progress, backend, address, tensorboard)
-    except parallel.TaskError as err:
-        raise ExperimentError(str(err)) from err
-    return summarize(grid, out)
+    ensure_dir(out)
+    busy = f"{out}: another `biodream sweep` is running on this folder; wait for it to end"
+    with hold_lock(out / SWEEP_LOCK, busy):  # two sweeps would split the points
+        by_name = {p.name: cfg for p, cfg in configs.items()}
+        tasks, skipped = plan_tasks(by_name, {name: out / name for name in by_name}, jobs)
+        if progress:
+            print(
+                f"sweep: {len(configs)} point(s), {len(tasks)} training run(s), "
+                f"{skipped} point(s) already done",
+                flush=True,
+            )
+        try:
+            parallel.run_tasks(tasks, jobs, progress, backend, address, tensorboard)
+        except parallel.TaskError as err:
+            raise ExperimentError(str(err)) from err
+        return summarize(grid, out)
 
 
 def summarize(grid: dict[str, list[str]], out: Path) -> str:

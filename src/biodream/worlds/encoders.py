@@ -30,7 +30,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from biodream.safe_io import ensure_dir, memory_limit, write_bytes, write_text
+from biodream.safe_io import (
+    RunError,
+    ensure_dir,
+    memory_limit,
+    read_bytes,
+    read_text,
+    write_bytes,
+    write_text,
+)
 from biodream.worlds.base import WorldError
 
 WEIGHTS_FILE = "encoder.safetensors"
@@ -431,7 +439,7 @@ def load_encoder(path: str | Path) -> tuple[AnyAutoencoder, dict[str, Any]]:
     Raises :class:`WorldError` (one line) when files are missing, truncated or inconsistent.
     """
     from safetensors import SafetensorError
-    from safetensors.torch import load_file
+    from safetensors.torch import load as load_safetensors
 
     p = Path(path)
     d = p.parent if p.suffix in (".safetensors", ".json") else p
@@ -441,18 +449,30 @@ def load_encoder(path: str | Path) -> tuple[AnyAutoencoder, dict[str, Any]]:
             raise WorldError(
                 f"encoder {path}: missing {f.name} (train one: biodream encoder train)"
             )
+    limit = memory_limit()
     try:
-        config = json.loads(cfile.read_text())
+        config = json.loads(read_text(cfile, 2**20))
+        with torch.device("meta"):  # its size first, nothing allocated
+            n_bytes = 4 * sum(
+                t.numel() for t in build_autoencoder(config["sizes"]).state_dict().values()
+            )
+        if n_bytes > limit:
+            raise WorldError(f"encoder {path}: its sizes need {n_bytes} bytes (limit {limit})")
         model = build_autoencoder(config["sizes"])
-        state = load_file(str(wfile))
+        state = load_safetensors(read_bytes(wfile, limit))
         if config.get("format", 1) < 2:  # format 1: no centring buffer
             state.setdefault("input_mean", torch.zeros(model.n_in))
         if isinstance(model, ConvAutoencoder) and config.get("format", 1) < 3:
             state.setdefault("input_scale", torch.ones(()))  # format 2: no scaling
         model.load_state_dict(state)
+    except WorldError:
+        raise
+    except RunError as err:  # not a regular file, or larger than the limit
+        raise WorldError(f"encoder {path}: {err}") from None
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as err:
         raise WorldError(f"encoder {path}: broken file ({type(err).__name__}: {err})") from None
     except (SafetensorError, RuntimeError, OSError) as err:
         msg = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise WorldError(f"encoder {path}: broken weights file ({msg})") from None
+
     return model.eval(), dict(config.get("meta", {}))
