@@ -554,6 +554,45 @@ def test_a_crafted_gym_state_is_refused_in_one_line(tmp_path, attack):
     assert "checkpoint" in one_line(biodream("train", "--resume", d, "--no-progress"))
 
 
+@pytest.mark.parametrize("attack", ["garbage-ale", "short-head"])
+def test_a_crafted_atari_state_is_refused_in_one_line(tmp_path, attack):
+    """Issue 27: an Atari world state in a checkpoint whose checksum was recomputed (the
+    ALE's own bytes replaced by garbage, or a head length past the end) is one line, never
+    the emulator's SystemError traceback."""
+    from safetensors import safe_open
+
+    from biodream.training import _digest
+
+    d = tmp_path / "pong"
+    args = ["--world", "pong-ram", "--set", "phases.T=5", "--set", "phases.T_startup=2"]
+    p = biodream("train", *RUN, *args, "--games", 3, "--checkpoint-every", 1, "--out", d)
+    assert p.returncode == 0, p.stderr
+    (d / "DONE").unlink()
+    (d / "weights.safetensors").unlink()
+    path = d / "checkpoint" / "state.safetensors"
+    t = load_file(str(path))
+    with safe_open(str(path), "pt") as f:
+        meta = dict(f.metadata())
+    raw = bytes(t["world.0"].numpy().tobytes())
+    k = len(b"BDALE1")  # magic, head length (4 bytes), head, the ALE's bytes
+    n = int.from_bytes(raw[k : k + 4], "little")
+    if attack == "garbage-ale":
+        raw = raw[: k + 4 + n] + bytes(range(256)) * 4
+    else:
+        raw = raw[:k] + (10**6).to_bytes(4, "little") + raw[k + 4 :]
+    t["world.0"] = torch.frombuffer(bytearray(raw), dtype=torch.uint8)
+    meta["games_done"] = "2"
+    meta.pop("metrics_sha256", None)
+    meta["sha256"] = _digest(t, meta)
+    save_file(t, str(path), metadata=meta)
+    p = biodream("train", "--resume", d, "--no-progress")
+    assert "Traceback" not in p.stderr
+    if p.returncode != 0:
+        assert "checkpoint" in one_line(p)
+    else:  # refused as untrusted: the world restarts from its seed, and says so
+        assert "restarts from its seed" in p.stderr
+
+
 # --------------------------------------------------------------------------- encoder, diagnose
 
 ENCODER_FILES = [
