@@ -146,10 +146,11 @@ def test_fused_adam_drop_matches_batched_adam():
     torch.optim.Adam: two tiny runs with the model's kernel compiled and not agree."""
     base = TINY + ["adam.drop=0.5", "adam.drop_every=3", "agent.substeps=2", "model.substeps=2"]
     out = []
-    for kernel in ("auto", "torch"):
+    for kernel in ("compiled", "torch"):
         cfg = resolve("dynapse", base + [f"model.kernel={kernel}"], world="pong-ram",
                       realizations=2, dtype="float64")  # fmt: skip
         sys = build_system(cfg)
+        assert (sys.model.fused is not None) == (kernel == "compiled")  # both paths run
         awake(sys, 0)
         awake(sys, 1)
         out.append((sys.model.R_xi.clone(), sys.model.R_r.clone(), sys.model.W.clone()))

@@ -391,14 +391,17 @@ class WorldModel(SpikingModule):
         self.R_r = self._t(z)
         self.sparse = _sparse(c.rec_kernel, device, c.N)
         fn = None
+        wants = c.kernel == "compiled" or (c.kernel == "auto" and c.N >= 256)
         if self.no_rec:  # only the readouts learn: W's N x N pass is skipped (W stays 0)
-            fn = compiled_readout_adam(device)
+            fn = compiled_readout_adam(device) if wants else None
+            if fn is None and c.kernel == "compiled":
+                raise RuntimeError("model.kernel=compiled: torch.compile does not work here")
             if fn is not None:
                 self.opt = self.fused = ReadoutAdam(self.R_xi, self.R_r, c, adam, fn)
             else:
                 R_xi, R_r = (self.R_xi, c.lr_R_xi), (self.R_r, c.lr_R_r)
                 self.opt, self.fused = BatchedAdam({"R_xi": R_xi, "R_r": R_r}, adam), None
-        elif c.kernel == "compiled" or (c.kernel == "auto" and c.N >= 256):
+        elif wants:
             fn = compiled_model_adam(device)
             if fn is None and c.kernel == "compiled":
                 raise RuntimeError("model.kernel=compiled: torch.compile does not work here")
