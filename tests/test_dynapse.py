@@ -92,16 +92,20 @@ def test_the_window_is_k_lif_steps_and_a_count_readout():
     assert n.max() > 1  # some neurons fire several times in a window
 
 
-def test_one_substep_is_todays_step():
-    """substeps = 1 is SPEC §2's step: the same run with the option set to 1 explicitly."""
-    base = TINY + ["agent.w_std=0", "agent.lr_W=0"]
-    out = []
-    for extra in ([], ["agent.substeps=1", "model.substeps=1"]):
-        sys = build_system(resolve("authors", base + extra, world="pong-ram", realizations=2))
-        awake(sys, 0)
-        out.append((sys.agent.R_pi.clone(), sys.model.R_xi.clone()))
-    for a, b in zip(*out, strict=True):
-        assert torch.equal(a, b)
+def test_skipping_w_is_exact():
+    """With w_std = lr_W = 0 the agent skips W ŝ (W = 0 for ever): the same numbers as the
+    product it skips, for one step per env step and for a window of substeps."""
+    for extra in ([], ["agent.substeps=3"]):
+        base = TINY + ["agent.w_std=0", "agent.lr_W=0", *extra]
+        out = []
+        for skip in (True, False):
+            sys = build_system(resolve("authors", base, world="pong-ram", realizations=2))
+            assert sys.agent.no_rec
+            sys.agent.no_rec = skip  # False: W ŝ by the product, as any other W
+            awake(sys, 0)
+            out.append((sys.agent.R_pi.clone(), sys.agent.state.v.clone(), sys.agent.rate()))
+        for a, b in zip(*out, strict=True):
+            assert torch.equal(a, b)
 
 
 def test_logits_are_clipped_above():
