@@ -9,156 +9,35 @@ from RAM, the nearest real frame for the random projection, the decoder for Boxi
 from __future__ import annotations
 
 import io
-import os
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from .config import Config
-from .networks import STATE_TENSORS
-from .phases import System, awake, dream
-from .recording import Recorder
 from .runs import RunError, read_config
 from .safe_io import ensure_dir, save_figure, write_bytes, write_text, write_with
-from .training import build_system, check_sizes, copy_exact
-from .verified import trained_tensors
-from .worlds import make_world
-from .worlds.base import WorldSpec
-from .worlds.encoder_training import to_gray
-
-
-def trained_realization(
-    run_dir: Path | str, realization: int
-) -> tuple[Config, int, dict[str, torch.Tensor], WorldSpec]:
-    """The config of the run in ``run_dir``, the batch index of its realization
-    ``realization`` (counted as the run counts them, from ``realization_offset``), the trained
-    weights (``weights.safetensors``, all realizations) and the world's spec. A missing
-    directory, realization or weights file is a :class:`RunError` (one line)."""
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise RunError(f"{run_dir}: no such run directory")
-    cfg = read_config(run_dir)
-    lo = cfg.realization_offset
-    if not lo <= realization < lo + cfg.realizations:
-        raise RunError(
-            f"realization {realization} not in this run ({lo}..{lo + cfg.realizations - 1})"
-        )
-    path = run_dir / "weights.safetensors"
-    if not os.path.lexists(path):
-        raise RunError(f"{run_dir}: no trained weights (weights.safetensors): train it first")
-    tensors, _ = trained_tensors(run_dir, cfg)
-    check_sizes(cfg)
-    world = make_world(cfg.world, 0, **cfg.world_options)
-    spec = world.spec
-    world.close()
-    return cfg, realization - lo, tensors, spec
-
-
-def trained_system(run_dir: Path, cfg: Config, first: int = 0) -> tuple[System, str]:
-    """A system built from ``cfg`` (``cfg.realizations`` of them) carrying the run's trained
-    weights of its realizations ``first``, ``first + 1``, ... (indices within the run), and
-    the range of ξ they observed awake. Returns it and the weights' file name."""
-    tensors, source = trained_tensors(Path(run_dir), read_config(Path(run_dir)))
-    sl = slice(first, first + cfg.realizations)
-    system = build_system(cfg)
-    try:
-        for mod_name, names in STATE_TENSORS.items():
-            for n in names:
-                key = f"{mod_name}.{n}"
-                copy_exact(getattr(getattr(system, mod_name), n), tensors[key][sl], key)
-        if "xi_min" in tensors:
-            copy_exact(system.xi_min, tensors["xi_min"][sl], "xi_min")
-            copy_exact(system.xi_max, tensors["xi_max"][sl], "xi_max")
-    except (KeyError, RuntimeError, ValueError) as err:
-        raise RunError(f"{run_dir}/{source}: weights do not match its config ({err})") from None
-    return system, source
-
-
-def agent_frames(run_dir: Path | str, n_frames: int, seed: int) -> np.ndarray:
-    """``n_frames`` gray (n, H, W) uint8 frames of real games played by the trained agent of
-    ``run_dir``'s realization 0 (nothing learns; the games' env seeds come from ``seed``),
-    the agent steps only (no start-up frames): the states a trained agent reaches, for an
-    encoder's training and held-out frames (``biodream encoder train --agent-run``)."""
-    run_dir = Path(run_dir)
-    cfg = read_config(run_dir)
-    one = cfg.model_copy(
-        update={
-            "realizations": 1,
-            "record": [],
-            "seed": seed,
-            "agent": cfg.agent.model_copy(
-                update={
-                    "learn_awake": False,
-                    "learn_dream": False,
-                    "start_learn": 0,
-                    "update_every_episode": False,
-                }
-            ),
-            "model": cfg.model.model_copy(update={"freeze_after": 0}),
-            "phases": cfg.phases.model_copy(update={"n_dreams": 0, "n_fut": 0}),
-        }
-    )
-    system, _ = trained_system(run_dir, one, 0)
-    out: list[np.ndarray] = []
-    game = 0
-    while len(out) < n_frames:
-        rec = Recorder()
-        awake(system, game, rec)
-        out += [to_gray(f) for f in rec.steps["frame"][cfg.phases.T_startup :]]
-        game += 1
-    return np.stack(out[:n_frames])
-
-
-def watch_config(cfg: Config, realization: int) -> Config:
-    """The config one realization of a trained run is watched with: one realization,
-    nothing learns, no plans; the run's own dream start, a random one made the real game's
-    start (so the real and the dreamed frames begin alike)."""
-    one = cfg.model_copy(
-        update={"realizations": 1, "realization_offset": realization, "record": []}
-    )
-    dream_init = "start" if one.phases.dream_init == "random" else one.phases.dream_init
-    return one.model_copy(
-        update={
-            "agent": one.agent.model_copy(
-                update={
-                    "learn_awake": False,
-                    "learn_dream": False,
-                    "start_learn": 0,
-                    "update_every_episode": False,
-                }
-            ),
-            "model": one.model.model_copy(update={"freeze_after": 0}),
-            "phases": one.phases.model_copy(update={"dream_init": dream_init, "n_fut": 0}),
-        }
-    )
+from .trained import (  # noqa: F401  (the loaders' old home; cli and diagnose import them here)
+    agent_frames,
+    check_realization,
+    trained_realization,
+    trained_system,
+    watch_config,
+    watched_game,
+)
 
 
 def record_watch(run_dir: Path, out: Path, root: Path, realization: int = 0) -> int:
     """One new real game G (G = the run's games) and its dream, played by the trained
     networks of ``run_dir``'s realization ``realization`` with nothing learning (as
-    ``biodream dream`` plays them), saved as a training saves a recorded game:
-    ``out/records/game_<G>.npz`` and ``dream_<G>.npz``, with ``out/config.json`` (the
-    config they were played with, :func:`watch_config`). Every file through
+    ``biodream dream`` plays them: :func:`biodream.trained.watched_game`), saved as a training
+    saves a recorded game: ``out/records/game_<G>.npz`` and ``dream_<G>.npz``, with
+    ``out/config.json`` (the config they were played with). Every file through
     :mod:`biodream.safe_io`, folders checked from ``root``. Returns G."""
-    run_dir, out = Path(run_dir), Path(out)
-    cfg = read_config(run_dir)
-    lo = cfg.realization_offset
-    if not 0 <= realization - lo < cfg.realizations:
-        raise RunError(
-            f"realization {realization} not in {run_dir} ({lo}..{lo + cfg.realizations - 1})"
-        )
-    one = watch_config(cfg, realization)
-    system, _ = trained_system(run_dir, one, realization - lo)
-    game = cfg.games
-    real, imagined = Recorder(), Recorder()
-    awake(system, game, real)
-    dream(system, game, 0, imagined)
-    ensure_dir(out / "records", root)
-    real.save(out / "records" / f"game_{game}.npz", root)
-    imagined.save(out / "records" / f"dream_{game}.npz", root)
-    write_text(out / "config.json", one.to_json() + "\n", root)
-    return game
+    w = watched_game(Path(run_dir), realization)
+    ensure_dir(Path(out) / "records", root)
+    w.real.save(Path(out) / "records" / f"game_{w.game}.npz", root)
+    w.imagined.save(Path(out) / "records" / f"dream_{w.game}.npz", root)
+    write_text(Path(out) / "config.json", w.cfg.to_json() + "\n", root)
+    return w.game
 
 
 def watch_dream(
@@ -173,22 +52,14 @@ def watch_dream(
     strip's ``frames`` are spread over the dream, or consecutive from step ``from_step``."""
     run_dir = Path(run_dir)
     cfg = read_config(run_dir)
-    if not 0 <= realization - cfg.realization_offset < cfg.realizations:
-        lo = cfg.realization_offset
-        raise RunError(
-            f"realization {realization} not in this run ({lo}..{lo + cfg.realizations - 1})"
-        )
-    b = realization - cfg.realization_offset
+    check_realization(run_dir, cfg, realization)
     if from_step is not None:  # up front, before a game is played (Atari: tens of seconds)
         steps = min(cfg.phases.T, cfg.phases.T_dream + 1)  # strip frames at most
         n = max(1, min(frames, steps))
         if not 0 <= from_step <= steps - n:
             raise RunError(f"--from-step {from_step}: the strip needs steps up to {steps - n}")
-    one = watch_config(cfg, realization)
-    system, source = trained_system(run_dir, one, b)
-    real, imagined = Recorder(), Recorder()
-    awake(system, cfg.games, real)
-    dream(system, cfg.games, 0, imagined)
+    w = watched_game(run_dir, realization, cfg)
+    system, source, real, imagined = w.system, w.source, w.real, w.imagined
     world = system.worlds[0]
     rd = {k: np.stack(v) for k, v in real.steps.items()}
     dd = {k: np.stack(v) for k, v in imagined.steps.items()}

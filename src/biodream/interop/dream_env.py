@@ -49,7 +49,7 @@ def load_world_model(run_dir: Path | str, realization: int = 0, device: str = "c
     """(cfg, spec, WorldModel with the trained weights of one realization, ξ_min, ξ_max)."""
     from ..networks import STATE_TENSORS, WorldModel
     from ..phases import INIT, Streams
-    from ..watch import trained_realization
+    from ..trained import trained_realization
 
     cfg, b, t, spec = trained_realization(run_dir, realization)
     path = Path(run_dir) / "weights.safetensors"

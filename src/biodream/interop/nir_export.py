@@ -112,7 +112,7 @@ def module_graph(kind: str, c, W, W_in, readouts: dict, input_name: str, world: 
 
 def export_graphs(run_dir: Path | str, realization: int = 0) -> dict:
     """{module: NIR graph} of one realization of a trained run."""
-    from ..watch import trained_realization
+    from ..trained import trained_realization
 
     cfg, b, weights, spec = trained_realization(run_dir, realization)
     t = {k: v[b].double().numpy() for k, v in weights.items()}
