@@ -80,7 +80,8 @@ LOCK = ".lock"
 CONFIG_LIMIT = 2**20
 """Largest config.json read (a resolved config is a few KiB)."""
 SESSION_KEYS = ("device", "checkpoint_every")
-"""Config fields ``--resume`` may change for its session (config.json keeps the saved ones)."""
+"""Config fields that do not change what a run computes: ``--resume`` may change them for its
+session (config.json keeps the saved ones), and a finished run's skip check ignores them."""
 
 
 def config_hash(run_dir: Path) -> str:

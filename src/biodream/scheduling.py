@@ -22,14 +22,10 @@ from typing import Any
 from biodream import parallel
 from biodream.config import Config, load_config
 from biodream.panels import PANELS, ExperimentError
-from biodream.runs import LOCK, lock_run, run_finished
+from biodream.runs import LOCK, SESSION_KEYS, lock_run, run_finished
 from biodream.safe_io import RunError, write_text
 
 # --------------------------------------------------------------------------- run directories
-
-_IGNORED = ("device", "checkpoint_every")
-"""Config fields that do not change what a run computes (skip checks ignore them)."""
-
 
 def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
@@ -42,7 +38,7 @@ def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def config_differences(
-    saved: Config, wanted: Config, ignore: Sequence[str] = _IGNORED
+    saved: Config, wanted: Config, ignore: Sequence[str] = SESSION_KEYS
 ) -> list[str]:
     """``key: saved -> wanted`` for every field that differs (except those in ``ignore``)."""
     a, b = _flat(saved.model_dump(mode="json")), _flat(wanted.model_dump(mode="json"))
@@ -56,7 +52,7 @@ def config_differences(
 def _check_same(run_dir: Path, wanted: Config, done: bool) -> None:
     """A finished run may have used another device; one to resume must match exactly."""
     saved = load_config(str(run_dir / "config.json"))
-    diffs = config_differences(saved, wanted, _IGNORED if done else ())
+    diffs = config_differences(saved, wanted, SESSION_KEYS if done else ())
     if diffs:
         shown = "; ".join(diffs[:4]) + (f"; ... ({len(diffs)} in all)" if len(diffs) > 4 else "")
         raise ExperimentError(
@@ -177,7 +173,7 @@ def pending_conditions(configs: dict[str, Config], dirs: dict[str, Path]) -> lis
 def run_key(cfg: Config) -> str:
     """What a run computes, as text: two configs with the same key give the same numbers."""
     flat = _flat(cfg.model_dump(mode="json"))
-    return json.dumps({k: v for k, v in flat.items() if k not in _IGNORED}, sort_keys=True)
+    return json.dumps({k: v for k, v in flat.items() if k not in SESSION_KEYS}, sort_keys=True)
 
 
 def finished_runs(root: Path) -> dict[str, Path]:
