@@ -61,19 +61,12 @@ def _mean(rows: list[dict], key: str, where=lambda r: True) -> float:
     return sum(vals) / len(vals) if vals else float("nan")
 
 
-def cost_report(run_dir: Path | str) -> dict:
-    """The numbers of the cost report as a dict (written as ``cost.json``)."""
-    from ..runs import read_config
-
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise InteropError(f"{run_dir}: no such run directory")
-    cfg = read_config(run_dir)
-    path = run_dir / "metrics.csv"
-    if not path.exists():
-        raise InteropError(f"{run_dir}: no metrics.csv yet")
+def _metrics_rows(path: Path) -> list[dict]:
+    """The rows of a run's metrics.csv, each checked (a damaged file is one InteropError)."""
     from ..safe_io import RunError, read_text
 
+    if not path.exists():
+        raise InteropError(f"{path.parent}: no metrics.csv yet")
     try:
         rows = list(csv.DictReader(io.StringIO(read_text(path), newline="")))
     except (RunError, csv.Error) as err:
@@ -88,20 +81,14 @@ def cost_report(run_dir: Path | str) -> dict:
                     raise ValueError(k)
         except (KeyError, ValueError, TypeError):
             raise InteropError(f"{path} line {i + 2}: not a metrics row; damaged file") from None
-    shp = _shapes(run_dir)
-    NA, NM = cfg.agent.N, cfg.model.N
-    D, K = shp["agent.W_in"][-1], shp["agent.R_pi"][-2]
+    return rows
+
+
+def _per_game(cfg, frac_learn: float, steps: float, agent: tuple, model: tuple) -> dict:
+    """Per phase, per game: (agent, model) steps and what they cost; ``agent`` and ``model``
+    are each module's (SynOps, spikes, input MACs) per step."""
+    (syn_a, spk_a, mac_a), (syn_m, spk_m, mac_m) = agent, model
     ph = cfg.phases
-    rate_a, rate_m = _mean(rows, "agent_rate"), _mean(rows, "model_rate")
-    steps = _mean(rows, "steps") if "steps" in rows[0] else float(ph.T)
-    games = len({int(r["game"]) for r in rows})
-    frac_learn = sum(int(r["game"]) >= cfg.agent.start_learn for r in rows) / len(rows)
-
-    syn_a = rate_a * NA * (NA - 1 + K)  # SynOps per agent step
-    syn_m = rate_m * NM * (NM - 1 + D + 1)  # SynOps per model step
-    spk_a, spk_m = rate_a * NA, rate_m * NM
-    mac_a, mac_m = NA * D, NM * (1 + D)
-
     agent_warm = 0 if ph.dream_init == "real" else ph.T_warmup
     n_plans = (ph.T - 1) // (2 * ph.n_fut) if ph.n_fut else 0
     phases = {
@@ -124,6 +111,33 @@ def cost_report(run_dir: Path | str) -> dict:
             "input_macs": sa * mac_a + sm * mac_m,
             "energy_uJ": synops * PJ_PER_SYNOP * 1e-6,
         }
+    return per_game
+
+
+def cost_report(run_dir: Path | str) -> dict:
+    """The numbers of the cost report as a dict (written as ``cost.json``)."""
+    from ..runs import read_config
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise InteropError(f"{run_dir}: no such run directory")
+    cfg = read_config(run_dir)
+    rows = _metrics_rows(run_dir / "metrics.csv")
+    shp = _shapes(run_dir)
+    NA, NM = cfg.agent.N, cfg.model.N
+    D, K = shp["agent.W_in"][-1], shp["agent.R_pi"][-2]
+    ph = cfg.phases
+    rate_a, rate_m = _mean(rows, "agent_rate"), _mean(rows, "model_rate")
+    steps = _mean(rows, "steps") if "steps" in rows[0] else float(ph.T)
+    games = len({int(r["game"]) for r in rows})
+    frac_learn = sum(int(r["game"]) >= cfg.agent.start_learn for r in rows) / len(rows)
+
+    syn_a = rate_a * NA * (NA - 1 + K)  # SynOps per agent step
+    syn_m = rate_m * NM * (NM - 1 + D + 1)  # SynOps per model step
+    spk_a, spk_m = rate_a * NA, rate_m * NM
+    mac_a, mac_m = NA * D, NM * (1 + D)
+
+    per_game = _per_game(cfg, frac_learn, steps, (syn_a, spk_a, mac_a), (syn_m, spk_m, mac_m))
     total = {
         k: sum(p[k] for p in per_game.values())
         for k in ("agent_steps", "model_steps", "spikes", "synops", "input_macs", "energy_uJ")
