@@ -168,29 +168,8 @@ def oracle_time(world: str) -> float:
         return time.perf_counter() - t
 
 
-def run_bench(
-    world: str = "pong-ram",
-    batches=(1, 10),
-    games: int = 3,
-    device: str = "cpu",
-    dtype: str = "float32",
-    large=(2000, 4000),
-    oracle: bool = True,
-    threads: int = 1,
-) -> str:
-    """Measure and return the report as text (also printed by the CLI as it goes)."""
-    torch.set_num_threads(threads)
-    lines = [
-        f"biodream bench: world {world}, device {device}, {dtype}, torch "
-        f"{torch.__version__}, {threads} thread(s), {platform.processor() or platform.machine()}"
-    ]
-
-    def say(s=""):
-        print(s, flush=True)
-        lines.append(s)
-
-    say(lines[0])
-    say("")
+def _game_times(say, world: str, batches, games: int, device: str, dtype: str) -> dict:
+    """Seconds per realization-game, awake / 1 dream / planning, for each batch size B."""
     say("time per realization-game (N = 500, T = 100 + 20 start-up, agent learning on):")
     say(f"{'B':>5} {'awake only':>12} {'1 dream':>12} {'plan n_fut=1':>14}")
     per = {}
@@ -205,13 +184,11 @@ def run_bench(
             per[(B, name)] = s
             row.append(s)
         say(f"{B:>5} {row[0] * 1e3:>10.1f}ms {row[1] * 1e3:>10.1f}ms {row[2] * 1e3:>12.1f}ms")
-    Bmax = max(batches)
-    t_dream = per[(Bmax, "dream")]
-    say(
-        f"  a condition of 30 realizations x 2000 games, 1 dream per game, on {CORES} cores "
-        f"(B = {Bmax} rate, one process per core): about {30 * 2000 * t_dream / CORES / 60:.0f} min"
-    )
-    say("")
+    return per
+
+
+def _awake_split(say, world: str, Bmax: int, device: str, dtype: str) -> None:
+    """One awake game split by part, the other W ŝ kernel, the learning step's bandwidth floor."""
     sp = split(world, Bmax, device, dtype)
     bw = memory_bandwidth() if device == "cpu" else None
     say(f"split of one awake game, B = {Bmax}, per realization-game:")
@@ -238,6 +215,54 @@ def run_bench(
             f"floor {floor * 1e6:.0f} µs ({nbytes / 1e6:.1f} MB at {bw / 1e9:.1f} GB/s): "
             f"ratio {per_step / floor:.2f}"
         )
+
+
+def _large(say, world: str, N: int, device: str, dtype: str, first: bool) -> None:
+    """The awake game split of one large network (B = 1)."""
+    if first:
+        say("")
+        say("large networks (awake game split, B = 1):")
+    parts = split(world, 1, device, dtype, N=N)
+    tot = sum(v for k, v in parts.items() if not k.startswith("_"))
+    say(
+        f"  N = {N}: "
+        + ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in parts.items() if not k.startswith("_"))
+        + f"; total {tot:.2f} s"
+    )
+
+
+def run_bench(
+    world: str = "pong-ram",
+    batches=(1, 10),
+    games: int = 3,
+    device: str = "cpu",
+    dtype: str = "float32",
+    large=(2000, 4000),
+    oracle: bool = True,
+    threads: int = 1,
+) -> str:
+    """Measure and return the report as text (also printed by the CLI as it goes)."""
+    torch.set_num_threads(threads)
+    lines = [
+        f"biodream bench: world {world}, device {device}, {dtype}, torch "
+        f"{torch.__version__}, {threads} thread(s), {platform.processor() or platform.machine()}"
+    ]
+
+    def say(s=""):
+        print(s, flush=True)
+        lines.append(s)
+
+    say(lines[0])
+    say("")
+    per = _game_times(say, world, batches, games, device, dtype)
+    Bmax = max(batches)
+    t_dream = per[(Bmax, "dream")]
+    say(
+        f"  a condition of 30 realizations x 2000 games, 1 dream per game, on {CORES} cores "
+        f"(B = {Bmax} rate, one process per core): about {30 * 2000 * t_dream / CORES / 60:.0f} min"
+    )
+    say("")
+    _awake_split(say, world, Bmax, device, dtype)
     if oracle and device == "cpu":
         t_or = oracle_time(world)
         ours = per[(min(batches), "awake")]
@@ -246,19 +271,8 @@ def run_bench(
             f"this code B={min(batches)}: {ours * 1e3:.1f} ms -> speed-up {t_or / ours:.1f}x; "
             f"B={Bmax}: {t_or / per[(Bmax, 'awake')]:.1f}x"
         )
-    if large:
-        say("")
-        say("large networks (awake game split, B = 1):")
-        for N in large:
-            parts = split(world, 1, device, dtype, N=N)
-            tot = sum(v for k, v in parts.items() if not k.startswith("_"))
-            say(
-                f"  N = {N}: "
-                + ", ".join(
-                    f"{k} {v * 1e3:.0f} ms" for k, v in parts.items() if not k.startswith("_")
-                )
-                + f"; total {tot:.2f} s"
-            )
+    for N in large or ():
+        _large(say, world, N, device, dtype, first=N == large[0])
     return "\n".join(lines)
 
 
