@@ -268,6 +268,45 @@ _DYNAPSE_PAIRS = [
     ("dreaming, lr 0.002", "no dreaming"),
 ]
 
+DYNAPSE_OFFSET = 300
+"""The first realization of issue 26 §2's confirmation: 300-329, never used before."""
+DYNAPSE_LRS = {"0.004": [], "0.002": [_SLOW_LR]}
+"""The policy's Adam lr the DYNAP-SE confirmation may run at: the follow-up's committed 0.004,
+or the 0.002 its config notes "for dreaming" (docs/results/dynapse-confirm/PROTOCOL.md says
+which the screening picks)."""
+
+
+def dynapse_confirmation(lr: str) -> Panel:
+    """Issue 26 §2's pre-registered confirmation (docs/results/dynapse-confirm/PROTOCOL.md):
+    ``--preset dynapse``, realizations 300-329 x 2000 games, at the policy lr ``lr`` (a key of
+    :data:`DYNAPSE_LRS`) for all three conditions: dreaming, no dreaming, and no dreaming with
+    one equal update per game. Primary: dreaming against each of the other two (one-sided,
+    Holm over the two)."""
+    if lr not in DYNAPSE_LRS:
+        raise ValueError(f"dynapse_confirmation: lr {lr!r} (valid: {', '.join(DYNAPSE_LRS)})")
+    sets = [*DYNAPSE_LRS[lr], f"realization_offset={DYNAPSE_OFFSET}"]
+    conditions = {
+        "dreaming": [_DREAM, *sets],
+        "no dreaming, 1 equal update": [_NO_DREAM, "phases.replay_updates=1", *sets],
+        "no dreaming": [_NO_DREAM, *sets],
+    }
+    pairs = [("dreaming", "no dreaming, 1 equal update"), ("dreaming", "no dreaming")]
+    return _curves(
+        "dynapse-confirm",
+        f"Issue 26 confirmation: the DYNAP-SE protocol's dreaming vs equal updates and no "
+        f"dreaming (policy lr {lr}; Pong RAM, realizations 300-329, 2000 games)",
+        "pong-ram",
+        "- (pre-registered: dreaming pays when its AUC shift >= 0.2, Holm p < 0.05 against "
+        "the equal-updates control)",
+        conditions=conditions,
+        realizations=30,
+        plot="study",
+        paper=False,
+        preset="dynapse",
+        extra={"control": pairs, "first_game": 50, "threshold": 0.0},
+    )
+
+
 CEILING_OFFSET = 200
 """The first realization of issue 25's confirmation: 200-229, never used before (screening
 0-9, issue 15's confirmation 100-129)."""

@@ -1,0 +1,127 @@
+"""What every pre-registered confirmation report does (issues 25 and 26 §2): refuse a
+verdict until each condition holds the panel's own config at full size, then the primary
+contrasts (one-sided Mann-Whitney on the per-realization AUC from game 50, Holm over the
+primary pairs, Hodges-Lehmann shift with its exact interval) and the rule
+
+    pays  ⇔  for every primary pair: mean AUC shift ≥ ``shift`` and Holm p < ``p``,
+
+then descriptive lines per condition. Each study's ``report.py`` (committed under
+``docs/results/<panel>/`` before its first run) names its panel, pairs and thresholds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from . import stats
+from .config import Config, load_config
+from .figures import FigureError, run_config
+from .panels import Panel, condition_config, condition_dirs
+from .scheduling import config_differences
+from .stats import Contrast, StatsError
+
+IGNORED = ("device", "checkpoint_every", "record")
+"""Config fields that do not change what a run computes."""
+PIECE = ("realization_offset", "realizations")
+"""Fields in which the ``part<k>/`` pieces of a condition differ from its config."""
+
+
+def config_problems(cond_dir: Path, wanted: Config) -> list[str]:
+    """How the saved config(s) of a condition differ from the panel's (parts must cover
+    exactly its realizations)."""
+    parts = [p for p in stats.run_parts(cond_dir) if (p / "config.json").exists()]
+    if not parts:
+        raise FigureError(f"{cond_dir}: no config.json (nor part*/config.json)")
+    if len(parts) == 1:
+        return config_differences(run_config(cond_dir), wanted, IGNORED)
+    differs, covered = [], []
+    for part in parts:
+        cfg = load_config(str(part / "config.json"))
+        differs += config_differences(cfg, wanted, (*IGNORED, *PIECE))
+        covered += range(cfg.realization_offset, cfg.realization_offset + cfg.realizations)
+    lo, hi = wanted.realization_offset, wanted.realization_offset + wanted.realizations
+    if sorted(covered) != list(range(lo, hi)):
+        differs.append(f"realization_offset: parts cover {sorted(covered)}, not {lo}..{hi - 1}")
+    return sorted(set(differs))
+
+
+def ready_runs(panel: Panel, root: Path) -> dict[str, Path] | None:
+    """The panel's condition folders under ``root`` if every one is finished with the
+    panel's own config; else ``None``, with what is missing or foreign printed."""
+    dirs = condition_dirs(panel, root)
+    unfinished, foreign = [], []
+    for label, d in dirs.items():
+        try:
+            m = stats.load_metrics(d)
+            differs = config_problems(d, condition_config(panel, label))
+        except (StatsError, FigureError, OSError, ValueError):
+            unfinished.append(label)
+            continue
+        if differs:
+            foreign.append(f"{label} ({'; '.join(differs[:3])})")
+        elif (m.n_games, m.n_realizations) != (panel.games, panel.realizations):
+            unfinished.append(label)
+    if foreign:
+        print(f"not the pre-registered config: {', '.join(foreign)}: no verdict")
+    if unfinished:
+        print(f"not finished: {', '.join(unfinished)}: no verdict yet")
+    return None if foreign or unfinished else dirs
+
+
+def verdict(
+    dirs: dict[str, Path],
+    pairs: Sequence[tuple[str, str]],
+    first_game: int,
+    shift: float,
+    p: float,
+) -> tuple[bool, list[Contrast]]:
+    """The primary contrasts (Holm over ``pairs``) and whether the condition pays: a mean AUC
+    shift ≥ ``shift`` and Holm p < ``p`` against every control. Prints both."""
+    rows = stats.contrasts(dirs, list(pairs), first_game)
+    print(stats.format_contrasts(rows, first_game))
+    print()
+    pays = all(r.shift_mean >= shift and r.p_holm < p for r in rows)
+    hl = all(r.hl_shift >= shift for r in rows)
+    why = "; ".join(
+        f"vs {r.control}: shift {r.shift_mean:+.3f} (HL {r.hl_shift:+.3f}), Holm p {r.p_holm:.3g}"
+        for r in rows
+    )
+    extra = f"; the HL shifts are >= {shift} too" if pays and hl else ""
+    print(f"{pairs[0][0]}: {'PAYS' if pays else 'does not pay'} ({why}){extra}")
+    return pays, rows
+
+
+def secondary(dirs: dict[str, Path], pairs: Sequence[tuple[str, str]], first_game: int) -> None:
+    """Descriptive contrasts, Holm over their own pairs only (not part of the verdict)."""
+    print("\nsecondary (descriptive; Holm over these pairs only, not part of the verdict)")
+    print(stats.format_contrasts(stats.contrasts(dirs, list(pairs), first_game), first_game))
+
+
+def per_condition(
+    dirs: dict[str, Path], first_game: int, threshold: float, games_per_interaction: float
+) -> None:
+    """Per condition: AUC, realizations whose block mean reaches ``threshold`` and the median
+    games to it, the final reward, and the simulator steps per game where dreams step the
+    emulator (``dream_sim_steps``: not agent interactions, and not free)."""
+    print(
+        f"\nper condition (block mean >= {threshold}; final: last {stats.FINAL_GAMES} games; "
+        "simulator steps per game of dreams that step the emulator, not agent interactions)"
+    )
+    for label, d in dirs.items():
+        m = stats.load_metrics(d)
+        s = stats.condition_stats(label, m, threshold)
+        games = s.crossing_median * games_per_interaction
+        when = "never (median)" if games != games else f"{games:.0f} games (median)"
+        auc = stats.auc(m, first_game=first_game)
+        sim = m.columns.get("dream_sim_steps")
+        per_game = 0.0 if sim is None else float(np.nansum(sim) / sim.size)
+        sim_text = f"sim steps/game {per_game:.1f}" if not math.isnan(per_game) else ""
+        print(
+            f"  {label:44s} AUC {auc.mean():+.3f} ± {auc.std(ddof=1) / np.sqrt(auc.size):.3f}"
+            f"  reaches {threshold}: {s.reached:2d}/{s.realizations}, {when:20s}"
+            f" final {s.final_mean:+.3f} ± {s.final_sem:.3f}  {sim_text}"
+        )
