@@ -38,7 +38,8 @@ def config_problems(cond_dir: Path, wanted: Config) -> list[str]:
         raise FigureError(f"{cond_dir}: no config.json (nor part*/config.json)")
     if len(parts) == 1:
         return config_differences(run_config(cond_dir), wanted, IGNORED)
-    differs, covered = [], []
+    differs: list[str] = []
+    covered: list[int] = []
     for part in parts:
         cfg = load_config(str(part / "config.json"))
         differs += config_differences(cfg, wanted, (*IGNORED, *PIECE))

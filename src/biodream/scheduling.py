@@ -27,6 +27,7 @@ from biodream.safe_io import RunError, write_text
 
 # --------------------------------------------------------------------------- run directories
 
+
 def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in d.items():
