@@ -98,8 +98,8 @@ def test_protocols_match_the_paper():
     assert {x.world for x in _cfgs("pong-pixels").values()} == {"pong-pixels"}
     a4 = list(_cfgs("fig4a").values())
     assert {x.world for x in a4} == {"boxing-pixels"}
-    assert sorted((x.phases.n_dreams, x.phases.n_fut) for x in a4) == [
-        (0, 0), (0, 1), (0, 8), (1, 0)
+    assert sorted((x.phases.n_dreams, x.phases.n_fut, x.phases.replay_updates) for x in a4) == [
+        (0, 0, 0), (0, 0, 1), (0, 1, 0), (0, 8, 0), (1, 0, 0)
     ]  # fmt: skip
     (b3,) = _cfgs("fig3b").values()
     assert b3.phases.n_fut > 0
@@ -554,6 +554,26 @@ def test_a_study_panel_writes_its_contrasts(tmp_path):
     experiments.redraw("dream-critic", tmp_path, quiet=True)
     text = (tmp_path / "contrasts.txt").read_text()
     assert "Holm over 1 contrasts" in text and f"left out: {others[-1]}" in text
+
+
+def test_fig4a_keeps_its_registered_contrasts_and_adds_the_equal_update_apart(tmp_path):
+    """Issue 30: Fig 4A's five conditions; contrasts.txt holds the pre-registered family
+    (dreaming and both plannings against no dreaming, Holm over those three) and, in a
+    second table with its own Holm, dreaming against the equal-updates control."""
+    p = panels.get_panel("fig4a")
+    equal = "no dreaming, 1 equal update"
+    assert len(p.conditions) == 5 and equal in p.conditions
+    rng = np.random.default_rng(0)
+    for i, (label, d) in enumerate(condition_dirs(p, tmp_path).items()):
+        cfg = condition_config(p, label, realizations=10, games=200, preset="debug")
+        write_done(d, cfg, -1.0 + 0.2 * i + 0.1 * rng.standard_normal((10, 200)))
+    experiments.redraw(p, tmp_path, quiet=True)
+    first, second = (tmp_path / "contrasts.txt").read_text().split("secondary, descriptive")
+    assert "Holm over 3 contrasts" in first and equal not in first
+    assert "planning n_fut=8" in first and "Holm over 2 contrasts" in second
+    rows = [" ".join(line.split()) for line in second.splitlines()[2:]]
+    assert rows[1].startswith(f"dreaming {equal} ")  # dreaming against the equal update
+    assert rows[2].startswith(f"{equal} no dreaming ")  # the update against no dreaming
 
 
 def test_the_confirmation_panel_is_the_pre_registered_protocol():

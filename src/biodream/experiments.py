@@ -452,6 +452,15 @@ def redraw(name: str | Panel, out: Path, quiet: bool = False) -> list[Path]:
         ]
         if pairs and all(stats.has_blocks_from(games[k], first) for k in done):
             contrast = stats.format_contrasts(stats.contrasts(done, pairs, first), first)
+            second = [
+                (k, c) for k, c in panel.extra.get("secondary", []) if k in done and c in done
+            ]
+            if second:
+                contrast += (
+                    "\n\nsecondary, descriptive (Holm over these pairs only; not part of the "
+                    "pre-registered test)\n"
+                    + stats.format_contrasts(stats.contrasts(done, second, first), first)
+                )
             unfinished = [k for k in dirs if k not in done]
             if unfinished:
                 contrast += f"\n(not finished, left out: {', '.join(unfinished)})"

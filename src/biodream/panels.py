@@ -56,7 +56,8 @@ class Panel:
     """Figure options: ``record="last"`` (record the last game), ``ylim``, ``threshold``
     (reward for the interactions-to-threshold statistic), ``n_frames``, ``xi_index``;
     ``control`` and ``first_game``: also write ``contrasts.txt`` (every condition against
-    the control, AUC from that game: :func:`biodream.stats.contrasts`)."""
+    the control, AUC from that game: :func:`biodream.stats.contrasts`); ``secondary``:
+    (condition, control) pairs of a second, descriptive table there (Holm over its own)."""
 
     @property
     def inspection(self) -> bool:
@@ -247,6 +248,10 @@ def confirmation(
         extra={"control": pairs, "first_game": 50, "threshold": -0.5},
     )
 
+
+_FIG4A_EQUAL = "no dreaming, 1 equal update"
+_FIG4A_REGISTERED = ("dreaming", "planning n_fut=1", "planning n_fut=8")
+"""Fig 4A's conditions contrasted with no dreaming in docs/results/fig4a/PROTOCOL.md."""
 
 _SLOW_LR = "agent.lr_R_pi=0.002"
 _DYNAPSE_CONDITIONS = {
@@ -482,12 +487,19 @@ PANELS: dict[str, Panel] = {
                 "dreaming": [_DREAM, "phases.n_fut=0"],
                 "planning n_fut=1": [_NO_DREAM, "phases.n_fut=1"],
                 "planning n_fut=8": [_NO_DREAM, "phases.n_fut=8"],
+                _FIG4A_EQUAL: [_NO_DREAM, "phases.n_fut=0", "phases.replay_updates=1"],
             },
             plot="curves",
             # the caption: "as a function of number of planning steps": the two ends of Fig
             # 3D's n_fut = 1, 2, 4, 8. Contrasts against no dreaming, pre-registered in
-            # docs/results/fig4a/PROTOCOL.md
-            extra={"control": "no dreaming", "first_game": 50},
+            # docs/results/fig4a/PROTOCOL.md (Holm over its three); issue 30's equal-updates
+            # control (one extra update per game from the real game's evidence, as many as
+            # one dream's) in a secondary, descriptive table
+            extra={
+                "control": [(c, "no dreaming") for c in _FIG4A_REGISTERED],
+                "secondary": [("dreaming", _FIG4A_EQUAL), (_FIG4A_EQUAL, "no dreaming")],
+                "first_game": 50,
+            },
         ),
         _study(
             "dream-variants",
