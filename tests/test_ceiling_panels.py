@@ -118,12 +118,13 @@ def test_the_learner_sweep_runs_at_tiny_size(tmp_path):
 
 def test_only_takes_labels_with_commas():
     """--only splits at commas; a label with commas of its own is put back together."""
-    from biodream.cli import _names
+    from biodream.cli import build_parser
     from biodream.panels import PANELS, select_conditions
 
     p = PANELS["ceiling-screening"]
     text = "10 short dreams of 5,ceiling: emulator dynamics, true reward"
-    (kept,) = select_conditions([p], _names(text))
+    only = build_parser().parse_args(["reproduce", p.name, "--only", text]).only
+    (kept,) = select_conditions([p], only)
     assert list(kept.conditions) == [
         "10 short dreams of 5",
         "ceiling: emulator dynamics, true reward",

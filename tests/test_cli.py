@@ -98,7 +98,14 @@ EQUIVALENT_SETS = [
 @pytest.mark.parametrize("flags,preset,sets", EQUIVALENT_SETS)
 def test_train_flags_make_the_config_of_their_set_overrides(flags, preset, sets):
     args = cli.build_parser().parse_args(["train", *flags.split()])
-    assert cli._make_config(args) == C.resolve(preset, sets.split())
+    assert cli.make_config(args) == C.resolve(preset, sets.split())
+
+
+def value_of(cfg, key: str):
+    """The value of a dotted config key (``model.lr_W``)."""
+    for part in key.split("."):
+        cfg = getattr(cfg, part)
+    return cfg
 
 
 def _help_entries(text: str) -> dict[str, str]:
@@ -132,7 +139,7 @@ def test_config_flags_are_config_keys_with_the_fields_description():
         assert all(k in squash(entry) for k in f.keys), f.flag
         if f.short:
             assert f.short in entry
-        values = {name: [cli._get(cfg, k) for k in f.keys] for name, cfg in presets.items()}
+        values = {name: [value_of(cfg, k) for k in f.keys] for name, cfg in presets.items()}
         differs = any(v != values[C.DEFAULT_PRESET] for v in values.values())
         assert ("from the preset" in entry) == differs, entry  # no default a preset changes
 

@@ -1,0 +1,114 @@
+"""``biodream encoder train``: the autoencoder of a pixel world."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .. import config as C
+from .common import Parser, check_device, command, nonneg, positive, positive_float, set_threads
+
+
+def add_parser(sub) -> None:
+    e = command(sub, "encoder", "train the autoencoder of a pixel world")
+    esub = e.add_subparsers(dest="encoder_command", metavar="ACTION", parser_class=Parser)
+    esub.required = True
+    et = command(esub, "train", "collect frames with a random policy and train")
+    et.add_argument("--world", default="boxing", help="Atari game whose frames to encode")
+    et.add_argument(
+        "--out",
+        default=None,
+        help="where to save it (default: where the Boxing world looks, "
+        "$BIODREAM_CACHE or ~/.cache/biodream, /encoders/boxing-<arch>)",
+    )
+    et.add_argument("--frames", type=positive, default=10_000, help="frames to collect")
+    et.add_argument("--epochs", type=positive, default=15, help="at most this many epochs")
+    et.add_argument("--seed", type=nonneg, default=0, help="seed of frames and weights")
+    et.add_argument(
+        "--arch",
+        choices=["paper", "conv"],
+        default="conv",
+        help="conv (default): convolutional, 36-d code, standardised input, ELU (held-out MSE "
+        "0.30 x the mean frame's); paper: the paper's fully connected 33600-128-64-36-64-128-33600",
+    )
+    et.add_argument(
+        "--pool",
+        type=int,
+        choices=[1, 2, 4],
+        default=1,
+        help="conv: the encoder sees the frame averaged over pool x pool pixels (2: a 4x "
+        "cheaper encoder; the decoder stays at full resolution)",
+    )
+    et.add_argument("--batch-size", type=positive, default=64, help="frames per Adam step")
+    et.add_argument("--lr", type=positive_float, default=1e-3, help="Adam learning rate")
+    et.add_argument(
+        "--init", default=None, metavar="DIR", help="start from the weights of a saved encoder"
+    )
+    et.add_argument(
+        "--agent-run",
+        default=None,
+        metavar="RUN_DIR",
+        help="add frames of this trained run's agent playing real games (the states it reaches)",
+    )
+    et.add_argument(
+        "--agent-frames",
+        type=positive,
+        default=2000,
+        help="with --agent-run: agent frames for training (and 10%% more, from other games, "
+        "held out)",
+    )
+    et.add_argument(
+        "--patience", type=positive, default=5, help="early stopping: epochs without improvement"
+    )
+    et.add_argument(
+        "--code-activation",
+        choices=["relu", "linear"],
+        default="linear",
+        help="activation of the 36-d code layer (relu: the old encoder, whose units can die)",
+    )
+    et.add_argument("--device", default="cpu", help="torch device")
+
+
+def run(a: argparse.Namespace) -> int:
+    from ..worlds.encoder_training import encoder_train_main
+
+    set_threads(None)
+    check_device(C.resolve(device=a.device))
+    agent = None
+    if a.agent_run is not None:
+        from ..watch import agent_frames
+        from ..worlds.encoder_training import TEST_SEED_OFFSET
+
+        n_test = max(16, a.agent_frames // 10)
+        agent = {
+            "run": a.agent_run,
+            "train": agent_frames(a.agent_run, a.agent_frames, a.seed),
+            "test": agent_frames(a.agent_run, n_test, a.seed + TEST_SEED_OFFSET),
+        }
+    if a.out is None:
+        from ..worlds.atari import default_encoder_dir
+
+        a.out = str(default_encoder_dir(a.arch))
+    encoder_train_main(
+        world=a.world,
+        out=a.out,
+        frames=a.frames,
+        epochs=a.epochs,
+        seed=a.seed,
+        device=a.device,
+        code_activation=a.code_activation,
+        arch=a.arch,
+        patience=a.patience,
+        batch_size=a.batch_size,
+        lr=a.lr,
+        init=a.init,
+        agent=agent,
+        pool=a.pool,
+    )
+    from ..worlds.atari import default_encoder_dir
+
+    if Path(a.out).expanduser().resolve() == default_encoder_dir(a.arch).resolve():
+        print(f"encoder saved in {a.out}  (where --world boxing-pixels looks for it)")
+    else:
+        print(f"encoder saved in {a.out}  (use: --set world_options.encoder={a.out})")
+    return 0

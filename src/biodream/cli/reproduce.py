@@ -1,0 +1,155 @@
+"""``biodream reproduce``: every condition of one or more paper panels, trained and drawn."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from .. import config as C
+from .common import (
+    add_backend_options,
+    add_condition_options,
+    add_tensorboard_option,
+    check_device,
+    command,
+    n_jobs,
+    name_list,
+    nonneg,
+    positive,
+    print_json,
+    set_threads,
+    tensorboard_dir,
+)
+
+
+def add_parser(sub) -> None:
+    r = command(
+        sub,
+        "reproduce",
+        "run every condition of a paper panel and draw it",
+        "Run a panel's protocol (skipping conditions already "
+        "complete in --out, resuming unfinished ones, copying conditions another "
+        "panel already ran with the same config), then draw its figure and "
+        "statistics. Several panels share one pool of --jobs workers, longest "
+        "trainings first. `biodream list` shows the panels.",
+    )
+    r.add_argument(
+        "panel",
+        nargs="+",
+        help="panel name(s), e.g. fig2c, or `all` (see `biodream list`)",
+    )
+    r.add_argument(
+        "--realizations",
+        "-B",
+        type=positive,
+        default=None,
+        help="realizations per condition (default: the panel's, 10)",
+    )
+    r.add_argument(
+        "--games",
+        type=nonneg,
+        default=None,
+        help="games per realization (default: the panel's, 2000)",
+    )
+    r.add_argument(
+        "--out",
+        default=None,
+        help="directory of the panel's runs (default runs/<panel>); "
+        "with several panels, the directory that holds one folder per panel (default runs)",
+    )
+    r.add_argument(
+        "--no-reuse",
+        action="store_true",
+        help="train every condition here: never copy a finished run with the same config from "
+        "another panel's folder beside --out (conditions two panels of this command share "
+        "still train once)",
+    )
+    r.add_argument(
+        "--only",
+        type=name_list,
+        default=[],
+        metavar="COND[,COND]",
+        help="run only these conditions (labels or directory names, e.g. planning-n-fut-2)",
+    )
+    r.add_argument(
+        "--skip",
+        type=name_list,
+        default=[],
+        metavar="COND[,COND]",
+        help="do not run these conditions",
+    )
+    r.add_argument(
+        "--order",
+        choices=["longest", "listed"],
+        default="longest",
+        help="which trainings start first: the longest (the pool ends soonest), or the "
+        "panels' and their conditions' order as given (the studies list their controls first, "
+        "so pairs finish together when a pool must stop before the end)",
+    )
+    r.add_argument(
+        "--status",
+        action="store_true",
+        help="train nothing: show how far each condition is in --out (done, running, stopped, "
+        "games, hours trained, an estimate of the hours of one core left at its recent CPU pace)",
+    )
+    r.add_argument("--json", action="store_true", help="with --status: print it as JSON")
+    add_backend_options(r)
+    r.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_tensorboard_option(r)
+    add_condition_options(r, world=False)
+
+
+def run(a: argparse.Namespace) -> int:
+    from ..experiments import run_panels
+    from ..panels import PANELS, ExperimentError, get_panel, select_conditions
+
+    names = (
+        [n for n, p in PANELS.items() if p.paper]
+        if a.panel == ["all"]
+        else list(dict.fromkeys(a.panel))
+    )
+    panels = select_conditions([get_panel(n) for n in names], a.only, a.skip)
+    if not panels:
+        raise ExperimentError("--only/--skip left no condition to run")
+    set_threads(a.threads)
+    if a.device:
+        check_device(C.resolve(device=a.device))
+    extra = list(a.overrides)
+    if a.seed is not None:
+        extra.append(f"seed={a.seed}")
+    if a.dtype:
+        extra.append(f"dtype={a.dtype}")
+    if len(panels) == 1:
+        outs = [Path(a.out) if a.out else Path("runs") / panels[0].name]
+    else:
+        outs = [Path(a.out or "runs") / p.name for p in panels]
+    if a.status:
+        from ..experiments import format_status, panel_status
+
+        if a.json:
+            print_json({p.name: panel_status(p, out) for p, out in zip(panels, outs, strict=True)})
+            return 0
+        for p, out in zip(panels, outs, strict=True):
+            print(format_status(p, out, panel_status(p, out)))
+        return 0
+    t0 = time.time()
+    run_panels(
+        list(zip(panels, outs, strict=True)),
+        None if a.no_reuse else outs[0].parent,
+        realizations=a.realizations,
+        games=a.games,
+        preset=a.preset,  # None: each panel's own preset, else the default
+        extra_overrides=extra,
+        jobs=n_jobs(a),
+        device=a.device or "cpu",
+        progress=not a.no_progress,
+        backend=a.backend,
+        address=a.address,
+        tensorboard=tensorboard_dir(a),
+        order=a.order,
+    )
+    for p, out in zip(panels, outs, strict=True):
+        print(f"{p.name}: figures and stats in {out}")
+    print(f"done in {time.time() - t0:.0f} s")
+    return 0

@@ -1,0 +1,148 @@
+"""``biodream train``: one condition, B realizations as a batch (``--resume``: continue a run)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+from .. import config as C
+from .common import (
+    CONFIG_FLAGS,
+    SHARED_FLAGS,
+    UserError,
+    _flag_overrides,
+    add_condition_options,
+    add_config_flags,
+    add_tensorboard_option,
+    check_device,
+    command,
+    condition_fields,
+    make_config,
+    set_threads,
+)
+
+
+def add_parser(sub) -> None:
+    t = command(
+        sub,
+        "train",
+        "train one condition (B realizations as a batch)",
+        "Train one condition and write a run directory: config.json, metrics.csv, "
+        "weights.safetensors, reward.png, records/.",
+    )
+    add_config_flags(t, *[f.flag for f in CONFIG_FLAGS if f.flag not in SHARED_FLAGS])
+    t.add_argument("--out", default=None, help="run directory (default runs/<world>__<time>)")
+    t.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        default=None,
+        help="continue the run in RUN_DIR from its last checkpoint",
+    )
+    t.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="save and load Gymnasium env states that only pickle can hold (loading a "
+        "pickle runs its code: only for run directories you made yourself)",
+    )
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_tensorboard_option(t)
+    add_condition_options(t)
+
+
+def _resume_config(a: argparse.Namespace, run_dir: Path) -> C.Config:
+    """The saved config of ``run_dir`` for ``--resume``. Options that would change it are
+    refused, naming the keys; ``--device`` and ``--checkpoint-every`` apply to this session
+    (config.json keeps the saved values)."""
+    from ..runs import SESSION_KEYS, read_config
+    from ..scheduling import config_differences
+
+    saved = read_config(run_dir)
+    diffs = []
+    if a.preset is not None and a.preset != saved.preset:
+        diffs.append(f"preset: {saved.preset!r} -> {a.preset!r}")
+    if a.out is not None and Path(a.out).resolve() != run_dir.resolve():
+        diffs.append(f"out: {str(run_dir)!r} -> {a.out!r}")
+    data = C._merge(
+        saved.model_dump(mode="json"),
+        {k: v for k, v in condition_fields(a).items() if v is not None},
+    )
+    wanted = C.build_config(C.apply_overrides(data, _flag_overrides(a) + list(a.overrides)))
+    diffs += config_differences(saved, wanted, SESSION_KEYS)
+    if diffs:
+        shown = "; ".join(diffs[:4]) + (f"; ... ({len(diffs)} in all)" if len(diffs) > 4 else "")
+        raise UserError(
+            f"--resume continues the saved config; these options would change it: {shown}"
+        )
+    return saved.model_copy(update={k: getattr(wanted, k) for k in SESSION_KEYS})
+
+
+def run(a: argparse.Namespace) -> int:
+    from ..training import train
+    from ..worlds import WORLDS
+
+    set_threads(a.threads)
+    if a.resume:
+        run_dir = Path(a.resume)
+        cfg = _resume_config(a, run_dir)
+    else:
+        cfg = make_config(a)
+        if cfg.world not in WORLDS and not cfg.world.startswith("gym:"):
+            raise UserError(f"unknown world {cfg.world!r} (valid: {', '.join(WORLDS)})")
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        run_dir = Path(a.out) if a.out else Path("runs") / f"{cfg.world.replace(':', '-')}__{stamp}"
+    check_device(cfg)
+    logger = None
+    if a.tensorboard:
+        from ..interop.tensorboard import TensorBoardLogger
+
+        if os.path.lexists(a.tensorboard) and not Path(a.tensorboard).is_dir():
+            raise UserError(f"--tensorboard {a.tensorboard}: not a folder")
+        # one folder per run, named as the run directory (as reproduce and sweep name theirs)
+        logger = TensorBoardLogger(Path(a.tensorboard) / run_dir.resolve().name, cfg, run_dir)
+    t0 = time.time()
+    path = train(
+        cfg,
+        run_dir,
+        progress=not a.no_progress,
+        resume=bool(a.resume),
+        trust_pickle=a.trust_pickle,
+        on_rows=logger,
+    )
+    if logger is not None:
+        logger.close()
+    took = time.time() - t0
+    plot = _reward_plot(path)
+    print(f"run directory: {path}  ({took:.1f} s)")
+    if plot:
+        print(f"reward plot:   {plot}")
+    _summary(path)
+    return 0
+
+
+def _reward_plot(run_dir: Path) -> Path:
+    from ..figures import plot_run  # matplotlib: imported only when a run is drawn
+
+    return plot_run(run_dir)
+
+
+def _summary(run_dir: Path) -> None:
+    import csv
+
+    import numpy as np
+
+    path = Path(run_dir) / "metrics.csv"
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return
+    games = sorted({int(r["game"]) for r in rows})
+    k = max(1, min(50, len(games) // 4 or 1))
+    first = [float(r["reward"]) for r in rows if int(r["game"]) in games[:k]]
+    last = [float(r["reward"]) for r in rows if int(r["game"]) in games[-k:]]
+    print(
+        f"mean reward: first {k} games {np.mean(first):+.3f}, last {k} games {np.mean(last):+.3f}"
+    )
