@@ -101,6 +101,17 @@ def test_train_flags_make_the_config_of_their_set_overrides(flags, preset, sets)
     assert cli.make_config(args) == C.resolve(preset, sets.split())
 
 
+def test_flags_reach_the_config_as_typed_values():
+    args = cli.build_parser().parse_args(["train", "--dreams", "1", "--record", "0,25"])
+    assert cli.flag_updates(args) == {"phases": {"n_dreams": 1}, "record": [0, 25]}
+    args = cli.build_parser().parse_args(["train", "--stochastic", "--no-awake-learning"])
+    updates = cli.flag_updates(args)
+    assert updates == {"agent": {"learn_awake": False, "stochastic": True},
+                       "model": {"stochastic": True}}  # fmt: skip
+    cfg = C.resolve("authors", updates=updates)
+    assert cfg.agent.stochastic and cfg.model.stochastic and not cfg.agent.learn_awake
+
+
 def value_of(cfg, key: str):
     """The value of a dotted config key (``model.lr_W``)."""
     for part in key.split("."):

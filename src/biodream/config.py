@@ -591,15 +591,40 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
 
 
 def resolve(
-    preset: str = DEFAULT_PRESET, overrides: list[str] | None = None, **fields: Any
+    preset: str = DEFAULT_PRESET,
+    overrides: list[str] | None = None,
+    updates: dict[str, Any] | None = None,
+    **fields: Any,
 ) -> Config:
-    """Preset → explicit fields → ``--set`` overrides, validated. The usual way to make a Config."""
+    """Preset → explicit fields (None: not given) → ``updates`` → ``--set`` overrides,
+    validated. The usual way to make a Config. ``updates``: typed values as nested dicts,
+    ``{"phases": {"n_dreams": 1}}`` (what the command line's flags set), merged as they are,
+    never parsed as text."""
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r} (valid: {', '.join(PRESETS)})")
-    data = _merge(PRESETS[preset], {"preset": preset})
+    return _layered(_merge(PRESETS[preset], {"preset": preset}), overrides, updates, fields)
+
+
+def revise(
+    cfg: Config,
+    overrides: list[str] | None = None,
+    updates: dict[str, Any] | None = None,
+    **fields: Any,
+) -> Config:
+    """``cfg`` with fields, ``updates`` and overrides applied as :func:`resolve` applies them
+    to a preset (``biodream train --resume`` checks that they change nothing)."""
+    return _layered(cfg.model_dump(mode="json"), overrides, updates, fields)
+
+
+def _layered(
+    data: dict[str, Any],
+    overrides: list[str] | None,
+    updates: dict[str, Any] | None,
+    fields: dict[str, Any],
+) -> Config:
     data = _merge(data, {k: v for k, v in fields.items() if v is not None})
-    data = apply_overrides(data, overrides or [])
-    return build_config(data)
+    data = _merge(data, updates or {})
+    return build_config(apply_overrides(data, overrides or []))
 
 
 def load_config(path: str) -> Config:

@@ -40,6 +40,7 @@ from .common import (
     UserError,
     add_config_flags,
     field_info,
+    flag_updates,
     formatter,
     make_config,
 )
@@ -52,6 +53,7 @@ __all__ = [
     "add_config_flags",
     "build_parser",
     "field_info",
+    "flag_updates",
     "main",
     "make_config",
 ]

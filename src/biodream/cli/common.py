@@ -202,16 +202,21 @@ def add_config_flags(p: argparse.ArgumentParser, *flags: str) -> None:
         )
 
 
-def _flag_overrides(a: argparse.Namespace) -> list[str]:
-    """The ``--set`` equivalents of the CONFIG_FLAGS given to ``biodream train`` (reproduce's
-    --games and -B are the panel's, not these)."""
-    out = []
+def flag_updates(a: argparse.Namespace) -> dict[str, Any]:
+    """What the CONFIG_FLAGS given to ``biodream train`` set, as typed values in nested
+    dicts (``--dreams 1``: ``{"phases": {"n_dreams": 1}}``) for ``config.resolve(updates=)``;
+    reproduce's --games and -B are the panel's, not these."""
+    out: dict[str, Any] = {}
     for f in CONFIG_FLAGS:
         given = getattr(a, f.dest, None)
         if given is None or given is False:
             continue
-        value = given if f.value is None else f.value
-        out += [f"{k}={json.dumps(value)}" for k in f.keys]
+        for key in f.keys:
+            *parents, name = key.split(".")
+            node = out
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[name] = given if f.value is None else f.value
     return out
 
 
@@ -324,7 +329,8 @@ def print_json(data: Any) -> None:
 def make_config(a: argparse.Namespace) -> C.Config:
     return C.resolve(
         C.DEFAULT_PRESET if a.preset is None else a.preset,
-        _flag_overrides(a) + list(a.overrides),
+        list(a.overrides),
+        flag_updates(a),
         **condition_fields(a),
     )
 

@@ -12,13 +12,13 @@ from .common import (
     CONFIG_FLAGS,
     SHARED_FLAGS,
     UserError,
-    _flag_overrides,
     add_condition_options,
     add_config_flags,
     add_tensorboard_option,
     check_device,
     command,
     condition_fields,
+    flag_updates,
     make_config,
     set_threads,
 )
@@ -64,11 +64,7 @@ def _resume_config(a: argparse.Namespace, run_dir: Path) -> C.Config:
         diffs.append(f"preset: {saved.preset!r} -> {a.preset!r}")
     if a.out is not None and Path(a.out).resolve() != run_dir.resolve():
         diffs.append(f"out: {str(run_dir)!r} -> {a.out!r}")
-    data = C._merge(
-        saved.model_dump(mode="json"),
-        {k: v for k, v in condition_fields(a).items() if v is not None},
-    )
-    wanted = C.build_config(C.apply_overrides(data, _flag_overrides(a) + list(a.overrides)))
+    wanted = C.revise(saved, list(a.overrides), flag_updates(a), **condition_fields(a))
     diffs += config_differences(saved, wanted, SESSION_KEYS)
     if diffs:
         shown = "; ".join(diffs[:4]) + (f"; ... ({len(diffs)} in all)" if len(diffs) > 4 else "")
