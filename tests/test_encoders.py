@@ -74,7 +74,7 @@ def test_conv_save_load_round_trip(blob_conv, tmp_path):
     a, b = AutoencoderEncoder(model), AutoencoderEncoder(loaded)
     np.testing.assert_array_equal(a.encode(x), b.encode(x))
     np.testing.assert_array_equal(a.decode(a.encode(x)), b.decode(b.encode(x)))
-    # warm start (encoder_train_main's init): the weights of ``loaded``, buffers from the frames
+    # warm start (train_encoder's init): the weights of ``loaded``, buffers from the frames
     again, _ = train_autoencoder(
         train[:32], train[32:48], "conv", epochs=1, lr=0.0, init=loaded, progress=False,
         code=4, channels=(4, 8, 8, 8),

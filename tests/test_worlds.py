@@ -11,10 +11,10 @@ from biodream.worlds.encoder_training import (
     TEST_SEED_OFFSET,
     VAL_SEED_OFFSET,
     collect_frames,
-    encoder_train_main,
     mean_frame,
     mean_frame_mse,
     train_autoencoder,
+    train_encoder,
 )
 from biodream.worlds.encoders import (
     Autoencoder,
@@ -47,9 +47,10 @@ def _same(a, b):
 def tiny_encoder(tmp_path_factory):
     """A small Boxing autoencoder (33600-8-4-8-33600), trained in about a second."""
     out = tmp_path_factory.mktemp("enc") / "boxing"
-    encoder_train_main(
-        "boxing", out, frames=64, epochs=1, seed=0, hidden=(8,), code=4, progress=False
-    )
+    train_encoder(
+        "boxing", out, frames=64, epochs=1, seed=0, hidden=(8,), code=4, progress=False,
+        arch="paper",
+    )  # fmt: skip
     return out
 
 
@@ -57,9 +58,9 @@ def tiny_encoder(tmp_path_factory):
 def small_encoder(tmp_path_factory):
     """A 33600-16-4-16-33600 autoencoder on 160 frames, 2 epochs (a few seconds); metrics."""
     out = tmp_path_factory.mktemp("enc") / "small"
-    metrics = encoder_train_main(
+    metrics = train_encoder(
         "boxing", out, frames=160, epochs=2, seed=1, hidden=(16,), code=4, progress=False,
-        held_out=32, patience=2,
+        held_out=32, patience=2, arch="paper",
     )  # fmt: skip
     return out, metrics
 
@@ -375,9 +376,26 @@ def test_a_boxing_run_records_which_encoder_it_used(small_encoder, tmp_path):
 )
 def test_encoder_train_bad_input_is_one_line(tmp_path, kw, fragment):
     with pytest.raises(WorldError) as err:
-        encoder_train_main(**{"out": tmp_path / "e", "frames": 64, "progress": False, **kw})
+        train_encoder(**{"out": tmp_path / "e", "frames": 64, "progress": False, **kw})
     assert fragment in str(err.value) and "\n" not in str(err.value)
     assert not (tmp_path / "e").exists()
+
+
+def test_encoder_train_command_and_function_share_their_defaults():
+    """One recipe: ``biodream encoder train``'s defaults are ``train_encoder``'s."""
+    import inspect
+
+    from biodream.cli import build_parser
+    from biodream.cli.encoder import CONV_CHANNELS as CLI_CHANNELS
+    from biodream.worlds.encoders import CONV_CHANNELS
+
+    assert CLI_CHANNELS == CONV_CHANNELS
+    a = vars(build_parser().parse_args(["encoder", "train"]))
+    params = inspect.signature(train_encoder).parameters
+    shared = set(a) & set(params)
+    assert len(shared) >= 17, sorted(shared)
+    assert {k: a[k] for k in shared} == {k: params[k].default for k in shared}
+    assert a["no_progress"] is not params["progress"].default
 
 
 def test_boxing_world_without_an_encoder_says_how_to_train_one(tmp_path, monkeypatch):

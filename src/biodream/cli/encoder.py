@@ -67,12 +67,58 @@ def add_parser(sub) -> None:
         help="activation of the 36-d code layer (relu: the old encoder, whose units can die)",
     )
     et.add_argument("--device", default="cpu", help="torch device")
+    _add_recipe_options(et)
+
+
+def _add_recipe_options(et: argparse.ArgumentParser) -> None:
+    """The recipe's finer options (before issue 28 only in a second entry point)."""
+    et.add_argument(
+        "--held-out",
+        type=positive,
+        default=None,
+        metavar="N",
+        help="validation and test frames, each (default: 10%% of --frames, at least 16)",
+    )
+    et.add_argument(
+        "--max-repeat", type=positive, default=8, help="the random policy's longest action hold"
+    )
+    et.add_argument(
+        "--channels",
+        type=channel_counts,
+        default=CONV_CHANNELS,
+        metavar="C1,C2,C3,C4",
+        help="conv: the four channel counts (default: 8,16,32,32)",
+    )
+    et.add_argument(
+        "--activation", choices=["elu", "relu"], default="elu", help="conv: hidden activation"
+    )
+    et.add_argument("--threads", type=positive, default=1, help="torch CPU threads")
+    et.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+CONV_CHANNELS = (8, 16, 32, 32)
+"""The conv encoder's channels (``biodream.worlds.encoders.CONV_CHANNELS``, not imported
+here: it would import torch to build the parser)."""
+
+
+def channel_counts(text: str) -> tuple[int, ...]:
+    """``8,16,32,32`` → (8, 16, 32, 32): four positive integers."""
+    try:
+        counts = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected 4 integers like 8,16,32,32 (got {text!r})"
+        ) from None
+    if len(counts) != 4 or min(counts) < 1:
+        raise argparse.ArgumentTypeError(f"expected 4 integers >= 1 (got {text!r})")
+    return counts
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..worlds.encoder_training import encoder_train_main
+    from ..worlds.atari import default_encoder_dir
+    from ..worlds.encoder_training import train_encoder
 
-    set_threads(None)
+    set_threads(a.threads)
     check_device(C.resolve(device=a.device))
     agent = None
     if a.agent_run is not None:
@@ -85,17 +131,15 @@ def run(a: argparse.Namespace) -> int:
             "train": agent_frames(a.agent_run, a.agent_frames, a.seed),
             "test": agent_frames(a.agent_run, n_test, a.seed + TEST_SEED_OFFSET),
         }
-    if a.out is None:
-        from ..worlds.atari import default_encoder_dir
-
-        a.out = str(default_encoder_dir(a.arch))
-    encoder_train_main(
+    out = a.out if a.out is not None else str(default_encoder_dir(a.arch))
+    train_encoder(
         world=a.world,
-        out=a.out,
+        out=out,
         frames=a.frames,
         epochs=a.epochs,
         seed=a.seed,
         device=a.device,
+        progress=not a.no_progress,
         code_activation=a.code_activation,
         arch=a.arch,
         patience=a.patience,
@@ -104,11 +148,13 @@ def run(a: argparse.Namespace) -> int:
         init=a.init,
         agent=agent,
         pool=a.pool,
+        held_out=a.held_out,
+        max_repeat=a.max_repeat,
+        channels=a.channels,
+        activation=a.activation,
     )
-    from ..worlds.atari import default_encoder_dir
-
-    if Path(a.out).expanduser().resolve() == default_encoder_dir(a.arch).resolve():
-        print(f"encoder saved in {a.out}  (where --world boxing-pixels looks for it)")
+    if Path(out).expanduser().resolve() == default_encoder_dir(a.arch).resolve():
+        print(f"encoder saved in {out}  (where --world boxing-pixels looks for it)")
     else:
-        print(f"encoder saved in {a.out}  (use: --set world_options.encoder={a.out})")
+        print(f"encoder saved in {out}  (use: --set world_options.encoder={out})")
     return 0

@@ -3,7 +3,7 @@
 The worlds only *load* an encoder (:func:`biodream.worlds.encoders.load_encoder`); this
 module is the one that makes it, so it may import the worlds and not the other way round.
 
-Recipe (:func:`encoder_train_main`):
+Recipe (:func:`train_encoder`, what ``biodream encoder train`` runs):
 
 - frames: gray (210, 160) uint8 screens of a random policy that holds each uniformly drawn
   action for 1..``max_repeat`` steps (frameskip 4, sticky actions 0.25), so that the boxers
@@ -33,13 +33,11 @@ Next to the encoder: ``metrics.json`` (the held-out numbers and provenance),
 
 from __future__ import annotations
 
-import argparse
 import copy
 import io
 import json
 import math
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -50,7 +48,14 @@ from tqdm import tqdm
 
 from biodream.provenance import provenance
 from biodream.safe_io import save_figure, write_bytes, write_text
-from biodream.worlds.atari import FRAMESKIP, STICKY, act_frames, game_of, make_ale
+from biodream.worlds.atari import (
+    FRAMESKIP,
+    STICKY,
+    act_frames,
+    default_encoder_dir,
+    game_of,
+    make_ale,
+)
 from biodream.worlds.base import World, WorldError
 from biodream.worlds.encoders import (
     ARCHS,
@@ -69,7 +74,7 @@ from biodream.worlds.encoders import (
 VAL_SEED_OFFSET = 10_000
 TEST_SEED_OFFSET = 20_000
 MIN_FRAMES = 32
-"""Fewest training frames ``encoder_train_main`` accepts."""
+"""Fewest training frames ``train_encoder`` accepts."""
 HELD_OUT_FRACTION = 0.1
 """Validation and test frames, each, as a fraction of the training frames (at least 16)."""
 DEAD_STD = 1e-3
@@ -324,7 +329,7 @@ def held_out_metrics(model: AnyAutoencoder, train: np.ndarray, test: np.ndarray)
 
 
 OUT_FILES = (WEIGHTS_FILE, CONFIG_FILE, "metrics.json", "curve.png", "reconstructions.png")
-"""What :func:`encoder_train_main` writes into its ``out`` folder."""
+"""What :func:`train_encoder` writes into its ``out`` folder."""
 
 
 def check_encoder_out(out: Path) -> None:
@@ -387,17 +392,14 @@ def save_strip(path: Path, model: AnyAutoencoder, frames: np.ndarray) -> Path:
     return write_bytes(path, buf.getvalue())
 
 
-# --------------------------------------------------------------------------- provenance
+# --------------------------------------------------------------------------- the recipe
 
 
-# --------------------------------------------------------------------------- main
-
-
-def encoder_train_main(
+def train_encoder(
     world: str = "boxing",
-    out: str | Path = "runs/encoders/boxing",
-    frames: int = 20_000,
-    epochs: int = 40,
+    out: str | Path | None = None,
+    frames: int = 10_000,
+    epochs: int = 15,
     seed: int = 0,
     batch_size: int = 64,
     lr: float = 1e-3,
@@ -406,7 +408,7 @@ def encoder_train_main(
     device: str = "cpu",
     progress: bool = True,
     code_activation: str = "linear",
-    arch: str = "paper",
+    arch: str = "conv",
     channels: tuple[int, ...] = CONV_CHANNELS,
     held_out: int | None = None,
     patience: int = 5,
@@ -418,16 +420,86 @@ def encoder_train_main(
 ) -> dict[str, Any]:
     """Collect frames of ``world``, train (see the module doc), save to ``out``, report.
 
-    What ``biodream encoder train`` runs. ``frames`` training frames (env seed ``seed``),
-    ``held_out`` validation and ``held_out`` test frames (default 10 % of ``frames``, at
-    least 16; env seeds ``seed + VAL_SEED_OFFSET`` and ``seed + TEST_SEED_OFFSET``),
-    at most ``epochs`` epochs. ``agent``: frames of a trained agent's games to add,
-    ``{"run": its run dir, "train": (n, H, W) uint8, "test": (m, H, W) uint8}`` (from
-    :func:`biodream.watch.agent_frames`, held-out games from another env seed): the train
-    frames join the random-policy ones, the test frames get their own held-out metrics
-    (``held_out_agent``). Prints and returns the held-out metrics (also in
+    What ``biodream encoder train`` runs, with its defaults (``out`` None: where the pixel
+    worlds look, :func:`biodream.worlds.atari.default_encoder_dir` of ``arch``).
+    ``frames`` training frames (env seed ``seed``), ``held_out`` validation and ``held_out``
+    test frames (default 10 % of ``frames``, at least 16; env seeds ``seed + VAL_SEED_OFFSET``
+    and ``seed + TEST_SEED_OFFSET``), at most ``epochs`` epochs. ``agent``: frames of a
+    trained agent's games to add, ``{"run": its run dir, "train": (n, H, W) uint8, "test":
+    (m, H, W) uint8}`` (from :func:`biodream.watch.agent_frames`, held-out games from another
+    env seed): the train frames join the random-policy ones, the test frames get their own
+    held-out metrics (``held_out_agent``). Prints and returns the held-out metrics (also in
     ``out/metrics.json`` and the encoder's metadata). Bad input: a one-line :class:`WorldError`.
     """
+    if out is None:
+        out = default_encoder_dir(arch)
+    game, n_held = _check_recipe(world, frames, arch, code_activation, pool, held_out)
+    if code_activation == "relu":
+        print("note: a ReLU code can leave dead code units (--code-activation linear avoids it)")
+    check_encoder_out(Path(out))  # before the (long) training, not after it
+    seeds = {"train": seed, "val": seed + VAL_SEED_OFFSET, "test": seed + TEST_SEED_OFFSET}
+    origin = provenance()  # the code that runs: read before the (long) training
+    start = load_encoder(init)[0] if init is not None else None
+    t0 = time.perf_counter()
+    data = _frames(game, seeds, frames, n_held, max_repeat, agent)
+    t1 = time.perf_counter()
+    shape = {"hidden": hidden} if arch == "paper" else {"channels": channels, "pool": pool}
+    model_kw: dict[str, Any] = {"code": code, "code_activation": code_activation, **shape}
+    if arch != "paper":
+        model_kw["activation"] = activation
+    model, history = train_autoencoder(
+        data["train"], data["val"], arch, epochs, batch_size, lr, seed, patience, progress,
+        device, start, **model_kw,
+    )  # fmt: skip
+    t2 = time.perf_counter()
+    metrics = held_out_metrics(model, data["train"], data["test"])
+    metrics["val_mse"] = history["val_mse"][history["best_epoch"] - 1]
+    recipe = {
+        "world": world,
+        "game": game,
+        "arch": arch,
+        "sizes": model.sizes(),
+        "frames": frames,
+        "held_out_frames": n_held,
+        "env_seeds": seeds,
+        "seed": seed,
+        **_policy(max_repeat, agent),
+        **_training(model, history, epochs, patience, batch_size, lr),
+        "init": None if init is None else str(init),
+        "collect_s": round(t1 - t0, 2),
+        "train_s": round(t2 - t1, 2),
+    }
+    if agent is not None:
+        recipe["held_out_agent"] = held_out_metrics(model, data["train"], agent["test"])
+    path = _save(out, model, recipe, history, metrics, origin, data)
+    _report(path, model, recipe, history, metrics, agent)
+    return metrics
+
+
+def _frames(
+    game: str,
+    seeds: dict[str, int],
+    frames: int,
+    n_held: int,
+    max_repeat: int,
+    agent: dict[str, Any] | None,
+) -> dict[str, np.ndarray]:
+    """The train, val and test frames of the random policy (each stream from its seed), the
+    agent's train frames added to the train frames."""
+    data = {
+        k: collect_frames(game, frames if k == "train" else n_held, s, max_repeat)
+        for k, s in seeds.items()
+    }
+    if agent is not None:  # the states a trained agent reaches, beside the random policy's
+        data["train"] = np.concatenate([data["train"], agent["train"]])
+    return data
+
+
+def _check_recipe(
+    world: str, frames: int, arch: str, code_activation: str, pool: int, held_out: int | None
+) -> tuple[str, int]:
+    """Refuse, in one line, a recipe that cannot train; its Atari game and the held-out
+    frames of each of the validation and test streams."""
     if frames < MIN_FRAMES:
         raise WorldError(f"--frames {frames}: too few to train an encoder (at least {MIN_FRAMES})")
     if arch not in ARCHS:
@@ -443,45 +515,12 @@ def encoder_train_main(
     n_held = int(held_out) if held_out is not None else max(16, round(HELD_OUT_FRACTION * frames))
     if n_held < 1:
         raise WorldError(f"held_out {held_out}: at least 1 frame is needed")
-    if code_activation == "relu":
-        print("note: a ReLU code can leave dead code units (--code-activation linear avoids it)")
-    check_encoder_out(Path(out))  # before the (long) training, not after it
-    seeds = {"train": seed, "val": seed + VAL_SEED_OFFSET, "test": seed + TEST_SEED_OFFSET}
-    origin = provenance()  # the code that runs: read before the (long) training
-    start = load_encoder(init)[0] if init is not None else None
-    t0 = time.perf_counter()
-    data = {
-        k: collect_frames(game, frames if k == "train" else n_held, s, max_repeat)
-        for k, s in seeds.items()
-    }
-    if agent is not None:  # the states a trained agent reaches, beside the random policy's
-        data["train"] = np.concatenate([data["train"], agent["train"]])
-    t1 = time.perf_counter()
-    model_kw: dict[str, Any] = {"code": code, "code_activation": code_activation}
-    model_kw.update(
-        {"hidden": hidden}
-        if arch == "paper"
-        else {"channels": channels, "activation": activation, "pool": pool}
-    )
-    model, history = train_autoencoder(
-        data["train"], data["val"], arch, epochs, batch_size, lr, seed, patience, progress,
-        device, start, **model_kw,
-    )  # fmt: skip
-    t2 = time.perf_counter()
-    metrics = held_out_metrics(model, data["train"], data["test"])
-    metrics["val_mse"] = history["val_mse"][history["best_epoch"] - 1]
-    agent_metrics = (
-        held_out_metrics(model, data["train"], agent["test"]) if agent is not None else None
-    )
-    recipe = {
-        "world": world,
-        "game": game,
-        "arch": arch,
-        "sizes": model.sizes(),
-        "frames": frames,
-        "held_out_frames": n_held,
-        "env_seeds": seeds,
-        "seed": seed,
+    return game, n_held
+
+
+def _policy(max_repeat: int, agent: dict[str, Any] | None) -> dict[str, Any]:
+    """The recipe's entries on where the frames come from."""
+    return {
         "policy": f"uniform random actions, each held 1..{max_repeat} steps"
         + (
             ""
@@ -493,6 +532,19 @@ def encoder_train_main(
         "max_repeat": max_repeat,
         "frameskip": FRAMESKIP,
         "sticky": STICKY,
+    }
+
+
+def _training(
+    model: AnyAutoencoder,
+    history: dict[str, Any],
+    epochs: int,
+    patience: int,
+    batch_size: int,
+    lr: float,
+) -> dict[str, Any]:
+    """The recipe's entries on the optimisation and the input scaling."""
+    return {
         "epochs_max": epochs,
         "epochs_run": len(history["val_mse"]),
         "patience": patience,
@@ -508,12 +560,20 @@ def encoder_train_main(
             else ""
         ),
         "xi_scaling": "xi_offset = code_min, xi_scale = code_max - code_min (training frames)",
-        "init": None if init is None else str(init),
-        "collect_s": round(t1 - t0, 2),
-        "train_s": round(t2 - t1, 2),
     }
-    if agent_metrics is not None:
-        recipe["held_out_agent"] = agent_metrics
+
+
+def _save(
+    out: str | Path,
+    model: AnyAutoencoder,
+    recipe: dict[str, Any],
+    history: dict[str, Any],
+    metrics: dict[str, Any],
+    origin: dict[str, Any],
+    data: dict[str, np.ndarray],
+) -> Path:
+    """The encoder with its metadata, ``metrics.json``, ``curve.png`` and
+    ``reconstructions.png``; the folder they are in."""
     meta = {
         **recipe,
         "history": history,
@@ -530,72 +590,38 @@ def encoder_train_main(
         ),  # fmt: skip
         path,
     )
+    game, arch = recipe["game"], recipe["arch"]
     title = f"Boxing encoder ({arch})" if game == "boxing" else f"{game} encoder ({arch})"
     save_curve(path / "curve.png", history, metrics["mean_frame_mse"], title)
     save_strip(path / "reconstructions.png", model, data["test"])
+    return path
+
+
+def _report(
+    path: Path,
+    model: AnyAutoencoder,
+    recipe: dict[str, Any],
+    history: dict[str, Any],
+    metrics: dict[str, Any],
+    agent: dict[str, Any] | None,
+) -> None:
+    """The held-out numbers and where the files are, printed."""
     ok = metrics["ratio"] <= 0.3 and metrics["n_dead"] == 0
     print(
-        f"held-out ({n_held} frames, env seed {seeds['test']}): MSE {metrics['mse']:.6f} per "
+        f"held-out ({recipe['held_out_frames']} frames, env seed {recipe['env_seeds']['test']}): "
+        f"MSE {metrics['mse']:.6f} per "
         f"pixel, mean frame {metrics['mean_frame_mse']:.6f}, ratio {metrics['ratio']:.3f} "
         f"(target <= 0.3); dead code units {metrics['n_dead']}/{model.code}; "
         f"{'targets met' if ok else 'TARGETS NOT MET'}"
     )
-    if agent is not None and agent_metrics is not None:
+    if agent is not None:
+        agent_metrics = recipe["held_out_agent"]
         print(
             f"held-out agent frames ({len(agent['test'])}): ratio {agent_metrics['ratio']:.3f}, "
             f"dead code units {agent_metrics['n_dead']}/{model.code}"
         )
     print(
-        f"encoder ({arch}) saved to {path}: {frames} frames, {recipe['epochs_run']} epochs "
-        f"(best {history['best_epoch']}), train {t2 - t1:.0f} s; curve.png, "
-        "reconstructions.png, metrics.json beside it"
+        f"encoder ({recipe['arch']}) saved to {path}: {recipe['frames']} frames, "
+        f"{recipe['epochs_run']} epochs (best {history['best_epoch']}), "
+        f"train {recipe['train_s']:.0f} s; curve.png, reconstructions.png, metrics.json beside it"
     )
-    return metrics
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m biodream.worlds.encoder_training``: every option of the recipe."""
-    p = argparse.ArgumentParser(
-        prog="python -m biodream.worlds.encoder_training", description=__doc__.split("\n")[0]
-    )
-    p.add_argument("--world", default="boxing", help="Atari game whose frames to encode")
-    p.add_argument("--out", default="runs/encoders/boxing", help="where to save it")
-    p.add_argument("--arch", default="paper", help=f"one of {', '.join(ARCHS)}")
-    p.add_argument("--frames", type=int, default=20_000, help="training frames")
-    p.add_argument("--held-out", type=int, default=None, help="validation and test frames each")
-    p.add_argument("--epochs", type=int, default=40, help="most epochs (early stopping)")
-    p.add_argument("--patience", type=int, default=5, help="epochs without improvement")
-    p.add_argument("--seed", type=int, default=0, help="seed of frames and weights")
-    p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
-    p.add_argument("--batch-size", type=int, default=64)
-    p.add_argument("--max-repeat", type=int, default=8, help="longest action hold (steps)")
-    p.add_argument("--code-activation", default="linear", help=", ".join(CODE_ACTIVATIONS))
-    p.add_argument(
-        "--channels",
-        default=",".join(map(str, CONV_CHANNELS)),
-        help="conv: the four channel counts, comma-separated",
-    )
-    p.add_argument("--activation", default="elu", help="conv: elu or relu")
-    p.add_argument("--pool", type=int, default=1, help="conv: input pooling (2: 4x cheaper)")
-    p.add_argument("--init", default=None, help="warm start from this encoder's weights")
-    p.add_argument("--threads", type=int, default=1, help="torch threads")
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--no-progress", action="store_true")
-    a = p.parse_args(argv)
-    torch.set_num_threads(a.threads)
-    try:
-        encoder_train_main(
-            a.world, a.out, a.frames, a.epochs, a.seed, a.batch_size, a.lr,
-            device=a.device, progress=not a.no_progress, code_activation=a.code_activation,
-            arch=a.arch, held_out=a.held_out, patience=a.patience, max_repeat=a.max_repeat,
-            channels=tuple(int(c) for c in a.channels.split(",")), activation=a.activation,
-            init=a.init, pool=a.pool,
-        )  # fmt: skip
-    except WorldError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
