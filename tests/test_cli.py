@@ -10,41 +10,16 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import biodream, one_line
 
 from biodream import cli
 from biodream import config as C
 
 TINY = ["--preset", "debug", "--no-progress"]
-_SCRIPT = Path(sys.executable).with_name("biodream")
-BIODREAM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "biodream.cli"]
-
-
-def run(*args, cwd=None):
-    env = dict(os.environ, PYTHONWARNINGS="ignore")
-    return subprocess.run(
-        [sys.executable, "-m", "biodream.cli", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        env=env,
-        timeout=300,
-    )
-
-
-def one_line_error(p):
-    assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
-    lines = [
-        ln
-        for ln in p.stderr.splitlines()
-        if ln.strip() and "A.L.E" not in ln and "Stella" not in ln
-    ]
-    assert len(lines) == 1, p.stderr
-    assert "Traceback" not in p.stderr
-    return lines[0]
 
 
 def test_help_documents_every_option():
-    p = run("train", "--help")
+    p = biodream("train", "--help")
     assert p.returncode == 0
     for opt in (
         "--world",
@@ -137,7 +112,7 @@ def _help_entries(text: str) -> dict[str, str]:
 def test_config_flags_are_config_keys_with_the_fields_description():
     keys = set(C.known_keys())
     assert all(cli.field_info(k).description for k in keys)  # `biodream params` explains each
-    entries = _help_entries(run("train", "--help").stdout)
+    entries = _help_entries(biodream("train", "--help").stdout)
 
     def squash(text):  # help wraps lines, also at hyphens
         return "".join(text.split())
@@ -166,7 +141,9 @@ def test_config_flags_are_config_keys_with_the_fields_description():
 )
 def test_train_smoke_awake_dream_plan(tmp_path, mode):
     out = tmp_path / "run"
-    p = run("train", *TINY, "--games", "2", "-B", "2", "--record", "1", "--out", str(out), *mode)
+    p = biodream(
+        "train", *TINY, "--games", "2", "-B", "2", "--record", "1", "--out", str(out), *mode
+    )
     assert p.returncode == 0, p.stderr
     assert "run directory" in p.stdout
     cfg = json.loads((out / "config.json").read_text())
@@ -197,7 +174,7 @@ def test_train_smoke_awake_dream_plan(tmp_path, mode):
 
 def test_set_overrides_are_saved(tmp_path):
     out = tmp_path / "run"
-    p = run(
+    p = biodream(
         "train",
         *TINY,
         "--games",
@@ -229,51 +206,51 @@ def test_set_overrides_are_saved(tmp_path):
     ],
 )
 def test_bad_input_is_one_line_exit_2(tmp_path, args, needle):
-    line = one_line_error(run("train", *TINY, "--games", "1", "--out", str(tmp_path / "x"), *args))
+    line = one_line(biodream("train", *TINY, "--games", "1", "--out", str(tmp_path / "x"), *args))
     assert needle in line
 
 
 def test_out_dir_with_another_run_is_left_alone(tmp_path):
     out = tmp_path / "run"
-    assert run("train", *TINY, "--games", "1", "--out", str(out)).returncode == 0
+    assert biodream("train", *TINY, "--games", "1", "--out", str(out)).returncode == 0
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
-    line = one_line_error(run("train", *TINY, "--games", "1", "--seed", "7", "--out", str(out)))
+    line = one_line(biodream("train", *TINY, "--games", "1", "--seed", "7", "--out", str(out)))
     assert "different run" in line
     after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     assert before == after
 
 
 def test_params_and_worlds_list():
-    p = run("params")
+    p = biodream("params")
     assert p.returncode == 0 and "model.lr_W" in p.stdout and "paper" in p.stdout
-    w = run("worlds")
+    w = biodream("worlds")
     assert w.returncode == 0 and "pong-ram" in w.stdout
-    pr = run("presets")
+    pr = biodream("presets")
     assert pr.returncode == 0 and "authors (default)" in pr.stdout
     assert "NOT reproduced" in pr.stdout and "mismatch" in pr.stdout  # dynapse says what it lacks
 
 
 def test_dream_command_writes_strip_and_gif(tmp_path):
     out = tmp_path / "run"
-    assert run("train", *TINY, "--games", "2", "--out", str(out)).returncode == 0
-    p = run("dream", str(out))
+    assert biodream("train", *TINY, "--games", "2", "--out", str(out)).returncode == 0
+    p = biodream("dream", str(out))
     assert p.returncode == 0, p.stderr
     for name in ("dream_strip.png", "dream.gif", "dream_xi.npz"):
         assert (out / "dream" / name).stat().st_size > 100
-    line = one_line_error(run("dream", str(tmp_path / "nothing")))
+    line = one_line(biodream("dream", str(tmp_path / "nothing")))
     assert "no such run directory" in line
     strip = out / "dream" / "dream_strip.png"
     strip.unlink()
-    p = run("dream", str(out), "--frames", "3", "--from-step", "1")  # Fig 4B's consecutive
+    p = biodream("dream", str(out), "--frames", "3", "--from-step", "1")  # Fig 4B's consecutive
     assert p.returncode == 0, p.stderr
     assert strip.stat().st_size > 100
-    line = one_line_error(run("dream", str(out), "--frames", "3", "--from-step", "999"))
+    line = one_line(biodream("dream", str(out), "--frames", "3", "--from-step", "999"))
     assert "--from-step 999" in line
 
 
 def test_reproduce_list_and_figure(tmp_path):
     out = tmp_path / "fig2c"
-    p = run(
+    p = biodream(
         "reproduce",
         "fig2c",
         "--preset",
@@ -290,36 +267,36 @@ def test_reproduce_list_and_figure(tmp_path):
     assert (out / "fig2c.png").exists() and (out / "stats.csv").exists()
     assert "Mann-Whitney" in p.stdout
     (out / "fig2c.png").unlink()
-    assert run("figure", "fig2c", str(out)).returncode == 0
+    assert biodream("figure", "fig2c", str(out)).returncode == 0
     assert (out / "fig2c.png").exists()
-    assert "fig2c" in run("list").stdout
-    assert "fig9z" in one_line_error(run("reproduce", "fig9z", "--out", str(out)))
-    assert "--order" in one_line_error(run("reproduce", "fig2c", "--order", "fast"))
+    assert "fig2c" in biodream("list").stdout
+    assert "fig9z" in one_line(biodream("reproduce", "fig9z", "--out", str(out)))
+    assert "--order" in one_line(biodream("reproduce", "fig2c", "--order", "fast"))
 
 
 def test_help_shows_defaults_once_and_a_zero_default():
-    text = run("reproduce", "--help").stdout
+    text = biodream("reproduce", "--help").stdout
     assert "(default: None)" not in text and "(default: False)" not in text
     assert "(default: the panel's, 10)" in text and "(default: authors)" in text
-    assert "which realization (default: 0)" in run("dream", "--help").stdout
+    assert "which realization (default: 0)" in biodream("dream", "--help").stdout
 
 
 def test_reproduce_several_panels_shares_their_conditions(tmp_path):
     tiny = ["--preset", "debug", "--games", "2", "-B", "2", "--no-progress"]
-    p = run("reproduce", "fig2c", "fig3c", *tiny, "--out", str(tmp_path), "--jobs", "2")
+    p = biodream("reproduce", "fig2c", "fig3c", *tiny, "--out", str(tmp_path), "--jobs", "2")
     assert p.returncode == 0, p.stderr
     assert (tmp_path / "fig2c" / "fig2c.png").exists()
     assert (tmp_path / "fig3c" / "fig3c.png").exists()
     assert (tmp_path / "fig3c" / "no-planning" / "REUSED").exists()
-    p = run(
+    p = biodream(
         "reproduce", "fig3d", *tiny, "--out", str(tmp_path / "d"), "--only", "planning-n-fut-2",
         "--order", "listed",
     )  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert sorted(x.name for x in (tmp_path / "d").iterdir() if x.is_dir()) == ["planning-n-fut-2"]
-    assert "no condition 'x'" in one_line_error(run("reproduce", "fig3d", "--skip", "x"))
+    assert "no condition 'x'" in one_line(biodream("reproduce", "fig3d", "--skip", "x"))
     # --no-reuse: the finished fig2c "no dreaming" beside it is not copied but trained here
-    p = run("reproduce", "fig3c", *tiny, "--out", str(tmp_path / "fig3c-again"), "--no-reuse")
+    p = biodream("reproduce", "fig3c", *tiny, "--out", str(tmp_path / "fig3c-again"), "--no-reuse")
     assert p.returncode == 0, p.stderr
     assert not (tmp_path / "fig3c-again" / "no-planning" / "REUSED").exists()
     assert (tmp_path / "fig3c-again" / "no-planning" / "DONE").exists()
@@ -327,7 +304,7 @@ def test_reproduce_several_panels_shares_their_conditions(tmp_path):
 
 def test_encoder_train_tiny(tmp_path):
     out = tmp_path / "enc"
-    p = run(
+    p = biodream(
         "encoder",
         "train",
         "--world",
@@ -341,25 +318,26 @@ def test_encoder_train_tiny(tmp_path):
     )
     assert p.returncode == 0, p.stderr
     assert any(out.glob("*.safetensors")) and any(out.glob("*.json"))
-    conv = run("encoder", "train", "--arch", "conv", "--frames", "40", "--epochs", "1",
-               "--patience", "1", "--pool", "2", "--out", str(tmp_path / "conv"))  # fmt: skip
+    conv = biodream("encoder", "train", "--arch", "conv", "--frames", "40", "--epochs", "1",
+                    "--patience", "1", "--pool", "2", "--out", str(tmp_path / "conv"))  # fmt: skip
     assert conv.returncode == 0, conv.stderr
     meta = json.loads((tmp_path / "conv" / "metrics.json").read_text())
     assert "conv" in json.dumps(meta) and meta["sizes"]["pool"] == 2
     # frames of a trained agent's games join the training frames and get their own held-out
     agent_run = tmp_path / "boxing-run"
-    p = run("train", "--world", "boxing-pixels", "--preset", "debug", "--games", "1",
-            "--set", f"world_options.encoder={out}", "--set", "phases.T=30",
-            "--no-progress", "--out", str(agent_run))  # fmt: skip
+    p = biodream("train", "--world", "boxing-pixels", "--preset", "debug", "--games", "1",
+                 "--set", f"world_options.encoder={out}", "--set", "phases.T=30",
+                 "--no-progress", "--out", str(agent_run))  # fmt: skip
     assert p.returncode == 0, p.stderr
     mixed = tmp_path / "mixed"
-    p = run("encoder", "train", "--world", "boxing", "--frames", "40", "--epochs", "1",
-            "--agent-run", str(agent_run), "--agent-frames", "20", "--out", str(mixed))  # fmt: skip
+    p = biodream("encoder", "train", "--world", "boxing", "--frames", "40", "--epochs", "1",
+                 "--agent-run", str(agent_run), "--agent-frames", "20",
+                 "--out", str(mixed))  # fmt: skip
     assert p.returncode == 0, p.stderr
     meta = json.loads((mixed / "metrics.json").read_text())
     assert meta["agent_frames"] == [20, 16] and meta["agent_run"] == str(agent_run)
     assert 0 < meta["held_out_agent"]["ratio"] and "held-out agent frames" in p.stdout
-    bad = run("encoder", "train", "--agent-run", str(tmp_path / "none"), "--out", str(mixed))
+    bad = biodream("encoder", "train", "--agent-run", str(tmp_path / "none"), "--out", str(mixed))
     assert "Traceback" not in bad.stderr and bad.returncode != 0
 
 
@@ -376,13 +354,13 @@ def test_layout_benchmark_smoke():
     assert p.returncode == 0, p.stderr
     row = [ln for ln in p.stdout.splitlines() if ln.strip().startswith("1x1")]
     assert len(row) == 1 and "1.00x" in row[0], p.stdout
-    assert "PxT" in one_line_error(layout("--layouts", "2y1"))
-    assert "positive" in one_line_error(layout("--games", "0"))
+    assert "PxT" in one_line(layout("--layouts", "2y1"))
+    assert "positive" in one_line(layout("--games", "0"))
 
 
 def test_bench_smoke(tmp_path):
     out = tmp_path / "bench.txt"
-    p = run(
+    p = biodream(
         "bench", "--batches", "1", "--games", "1", "--large", "", "--no-oracle", "--out", str(out)
     )
     assert p.returncode == 0, p.stderr
@@ -390,30 +368,30 @@ def test_bench_smoke(tmp_path):
     needles = ("time per realization-game", "emulator", "model learning", "bandwidth floor")
     for needle in (*needles, "agent.kernel=dense model.rec_kernel=dense"):
         assert needle in text
-    assert "--batches" in one_line_error(run("bench", "--batches", "x"))
+    assert "--batches" in one_line(biodream("bench", "--batches", "x"))
 
 
 def test_bench_trend_smoke(tmp_path):
     """`bench --trend RUN_DIR`: the run's time per game as it ran and measured from its
     checkpoint; a run without a checkpoint or no run at all is a one-line error."""
     d = tmp_path / "run"
-    p = run("train", *TINY, "--games", "3", "--checkpoint-every", "1", "--out", str(d))
+    p = biodream("train", *TINY, "--games", "3", "--checkpoint-every", "1", "--out", str(d))
     assert p.returncode == 0, p.stderr
-    p = run("bench", "--trend", str(d), "--games", "1")
+    p = biodream("bench", "--trend", str(d), "--games", "1")
     assert p.returncode == 0, p.stderr
     assert "0-0:" in p.stdout and "2-2:" in p.stdout  # one stretch per checkpoint
     assert "from the checkpoint" in p.stdout and "ratio" in p.stdout
-    assert "not a run directory" in one_line_error(run("bench", "--trend", str(tmp_path / "x")))
+    assert "not a run directory" in one_line(biodream("bench", "--trend", str(tmp_path / "x")))
     (d / "checkpoint" / "state.safetensors").unlink()
-    assert "no checkpoint" in one_line_error(run("bench", "--trend", str(d)))
+    assert "no checkpoint" in one_line(biodream("bench", "--trend", str(d)))
 
 
 def test_encoder_train_refuses_bad_training_options():
-    assert "must be > 0" in one_line_error(run("encoder", "train", "--lr", "0"))
-    assert "must be >= 1" in one_line_error(run("encoder", "train", "--batch-size", "0"))
-    assert "pool" in one_line_error(run("encoder", "train", "--arch", "paper", "--pool", "2"))
-    assert "pool" in one_line_error(run("encoder", "train", "--pool", "3"))
-    p = run("encoder", "train", "--help")
+    assert "must be > 0" in one_line(biodream("encoder", "train", "--lr", "0"))
+    assert "must be >= 1" in one_line(biodream("encoder", "train", "--batch-size", "0"))
+    assert "pool" in one_line(biodream("encoder", "train", "--arch", "paper", "--pool", "2"))
+    assert "pool" in one_line(biodream("encoder", "train", "--pool", "3"))
+    p = biodream("encoder", "train", "--help")
     assert "conv (default)" in " ".join(p.stdout.split()) and "--init" in p.stdout
 
 
@@ -433,7 +411,7 @@ def test_speed_benchmarks_smoke(tmp_path):
     assert "B =   1:" in script("batch_sizes.py", "--batches", "1", "--games", "1")
     assert "pong-pixels:" in script("world_step.py", "--steps", "5")
     d = tmp_path / "run"
-    assert run("train", *TINY, "--games", "2", "--out", str(d)).returncode == 0
+    assert biodream("train", *TINY, "--games", "2", "--out", str(d)).returncode == 0
     assert "columns with m = v = 0" in script("dormant_adam.py", str(d))
 
 
@@ -470,7 +448,7 @@ def test_reproduce_status_shows_each_condition_and_trains_nothing(tmp_path):
     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a training process holds it
     before = sorted(q.relative_to(tmp_path) for q in tmp_path.rglob("*"))
     try:
-        p = run("reproduce", "fig3d", "--out", str(tmp_path), "--status")
+        p = biodream("reproduce", "fig3d", "--out", str(tmp_path), "--status")
     finally:
         os.close(fd)
     assert p.returncode == 0, p.stderr
@@ -481,5 +459,5 @@ def test_reproduce_status_shows_each_condition_and_trains_nothing(tmp_path):
     assert "running" in rows[l1] and "100/2000" in rows[l1] and rows[l1].endswith("0.8 h")
     assert "stopped" in rows[l2] and "0.1 h" in rows[l2] and rows[l2].endswith("0.4 h")
     assert "not started" in rows[dirs[3][0]] and rows[dirs[3][0]].endswith("?")
-    assert "left: 1.2 h of one core" in p.stdout and "2 run(s) not started" in p.stdout
+    assert "left: 1.2 h of one core" in p.stdout and "2 biodream(s) not started" in p.stdout
     assert sorted(q.relative_to(tmp_path) for q in tmp_path.rglob("*")) == before  # no training

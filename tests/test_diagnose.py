@@ -4,12 +4,11 @@ cosine-with-bootstrap arithmetic against a direct computation."""
 from __future__ import annotations
 
 import csv
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import biodream, one_line
 
 from biodream.config import resolve
 from biodream.diagnose import _cos_boot
@@ -24,12 +23,6 @@ SMALL = [
     "phases.T_dream=12",
     "phases.T_warmup=4",
 ]
-
-
-def biodream(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "biodream.cli", *args], capture_output=True, text=True, timeout=300
-    )
 
 
 def rows(path: Path) -> list[dict]:
@@ -84,9 +77,7 @@ def test_diagnose_bad_input(run_dir: Path, tmp_path: Path) -> None:
         [str(run_dir), "--horizon", "500"],
         [str(run_dir), "--games", "1"],
     ):
-        p = biodream("diagnose", *args)
-        assert p.returncode == 2, (args, p.stderr)
-        assert p.stderr.strip().count("\n") == 0 and "Traceback" not in p.stderr, p.stderr
+        one_line(biodream("diagnose", *args))
 
 
 def test_cosine_of_expected_updates() -> None:
@@ -156,9 +147,7 @@ def test_compare_command(run_dir: Path, tmp_path: Path) -> None:
         [f"a={run_dir}", "--against", "b"],
         [f"a={run_dir}", f"b={run_dir}", "--against", "a"],  # 3 games: no block from game 50
     ):
-        q = biodream("compare", *bad)
-        assert q.returncode == 2 and "Traceback" not in q.stderr, q.stderr
-        assert q.stderr.strip().count("\n") == 0
+        one_line(biodream("compare", *bad))
 
 
 def test_watch_dreams_as_the_run_dreams(run_dir: Path, tmp_path: Path) -> None:

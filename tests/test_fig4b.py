@@ -5,25 +5,11 @@ which. Tiny Boxing runs with an untrained encoder."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
+from conftest import biodream
 
 from biodream.worlds.encoder_training import make_autoencoder
 from biodream.worlds.encoders import save_encoder
-
-_SCRIPT = Path(sys.executable).with_name("biodream")
-BIODREAM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "biodream.cli"]
-ENV = dict(os.environ, PYTHONWARNINGS="ignore")
-
-
-def biodream(*args) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [*BIODREAM, *map(str, args)], capture_output=True, text=True, env=ENV, timeout=600
-    )
 
 
 @pytest.fixture(scope="module")
@@ -39,9 +25,11 @@ def tiny(tmp_path_factory) -> list[str]:
 
 def test_fig4b_draws_from_a_trained_fig4a_dreaming_run(tmp_path, tiny):
     root = tmp_path / "runs"
-    p = biodream("reproduce", "fig4a", "--only", "dreaming", *tiny, "--out", root / "fig4a")
+    p = biodream(
+        "reproduce", "fig4a", "--only", "dreaming", *tiny, "--out", root / "fig4a", timeout=600
+    )
     assert p.returncode == 0, p.stderr
-    p = biodream("reproduce", "fig4b", *tiny, "--out", root / "fig4b")
+    p = biodream("reproduce", "fig4b", *tiny, "--out", root / "fig4b", timeout=600)
     assert p.returncode == 0, p.stderr
     src = root / "fig4a" / "dreaming"
     assert f"drawn from the trained fig4a 'dreaming' run {src}" in p.stdout
@@ -50,16 +38,16 @@ def test_fig4b_draws_from_a_trained_fig4a_dreaming_run(tmp_path, tiny):
     assert not (d / "metrics.csv").exists() and not (d / "weights.safetensors").exists()
     assert sorted(x.name for x in (d / "records").iterdir()) == ["dream_2.npz", "game_2.npz"]
     assert (root / "fig4b" / "fig4b.png").is_file()
-    again = biodream("reproduce", "fig4b", *tiny, "--out", root / "fig4b")
+    again = biodream("reproduce", "fig4b", *tiny, "--out", root / "fig4b", timeout=600)
     assert again.returncode == 0 and "before" in again.stdout and "kept" in again.stdout
-    status = biodream("reproduce", "fig4b", "--status", "--out", root / "fig4b")
+    status = biodream("reproduce", "fig4b", "--status", "--out", root / "fig4b", timeout=600)
     assert status.returncode == 0 and "drawn" in status.stdout
     assert biodream("figure", "fig4b", root / "fig4b").returncode == 0
 
 
 def test_fig4b_trains_its_own_without_a_fig4a_run(tmp_path, tiny):
     out = tmp_path / "runs" / "fig4b"
-    p = biodream("reproduce", "fig4b", *tiny, "--out", out)
+    p = biodream("reproduce", "fig4b", *tiny, "--out", out, timeout=600)
     assert p.returncode == 0, p.stderr
     assert "no finished fig4a 'dreaming' run in" in p.stdout and "trains its own" in p.stdout
     assert (out / "dreaming" / "DONE").exists() and not (out / "dreaming" / "FROM_RUN").exists()

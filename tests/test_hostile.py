@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import BIODREAM, ENV, biodream, one_line, start
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
@@ -32,36 +33,9 @@ from biodream.scheduling import copy_run, finished_runs, reuse_finished
 from biodream.training import _digest
 from biodream.worlds.gym_world import STATE_PICKLE
 
-_SCRIPT = Path(sys.executable).with_name("biodream")
-BIODREAM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "biodream.cli"]
-ENV = dict(os.environ, PYTHONWARNINGS="ignore")
 B = 2
 RUN = ["--preset", "debug", "-B", str(B), "--checkpoint-every", "3", "--no-progress"]
 CARTPOLE = ["--world", "gym:CartPole-v1", "--set", "phases.T_startup=0", "--start-learn", "0"]
-
-
-def biodream(*args, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [*BIODREAM, *map(str, args)], capture_output=True, text=True, env=ENV, timeout=300, **kw
-    )
-
-
-def start(*args) -> subprocess.Popen:
-    return subprocess.Popen(
-        [*BIODREAM, *map(str, args)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=ENV,
-    )
-
-
-def one_line(p: subprocess.CompletedProcess, code: int = 2) -> str:
-    lines = [ln for ln in p.stderr.splitlines() if ln.strip() and "A.L.E" not in ln]
-    lines = [ln for ln in lines if "Stella" not in ln]
-    assert p.returncode == code and len(lines) == 1, (p.returncode, p.stderr)
-    assert "Traceback" not in p.stderr
-    return lines[0]
 
 
 def files(d: Path) -> dict[str, bytes]:
@@ -214,6 +188,33 @@ def test_a_gymnasium_world_resumes_exactly_without_pickle(tmp_path, cartpole):
 # --------------------------------------------------------------------------- edited files
 
 
+def _truncate(b: bytes) -> bytes:
+    return b[: len(b) // 2]
+
+
+def _flip_data(b: bytes) -> bytes:  # one bit in the tensor data, the header intact
+    i = len(b) - 100
+    return b[:i] + bytes([b[i] ^ 1]) + b[i + 1 :]
+
+
+def _bad_header(b: bytes) -> bytes:
+    return b"\xff" * 8 + b[8:]
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [_truncate, _flip_data, _bad_header, lambda b: b""],
+    ids=["truncated", "one-bit-flipped", "bad-header", "empty"],
+)
+def test_damaged_checkpoint_is_one_line_and_touches_nothing(unfinished, damage):
+    state = unfinished / "checkpoint" / "state.safetensors"
+    state.write_bytes(damage(state.read_bytes()))
+    before = files(unfinished)
+    line = one_line(biodream("train", "--resume", unfinished, "--no-progress"))
+    assert "state.safetensors" in line and "checkpoint" in line
+    assert files(unfinished) == before
+
+
 @pytest.mark.parametrize(
     "edit",
     [
@@ -240,6 +241,15 @@ def test_no_checksum_with_changed_weights_is_refused(unfinished):
     before = files(unfinished)
     assert "checksum" in one_line(biodream("train", "--resume", unfinished, "--no-progress"))
     assert files(unfinished) == before
+
+
+@pytest.mark.parametrize("text", ["{not json", '{"agent": {"N": -1}}', "[1, 2]", ""])
+def test_a_broken_config_json_is_refused(tmp_path, text):
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "config.json").write_text(text)
+    assert "config.json" in one_line(biodream("train", "--resume", d))
+    assert (d / "config.json").read_text() == text and len(list(d.iterdir())) == 1
 
 
 @pytest.mark.parametrize("key,value", [("seed", 1), ("model.lr_W", 0.123)])
@@ -434,7 +444,12 @@ def _directory(p: Path) -> None:
     p.mkdir()
 
 
-@pytest.mark.parametrize("damage", [_delete, _symlink, _binary, _directory])
+def _drop_game_0(p: Path) -> None:  # rows the checkpoint covers: refused, not a gap
+    lines = p.read_text().splitlines(keepends=True)
+    p.write_text("".join(lines[:1] + lines[1 + B :]))
+
+
+@pytest.mark.parametrize("damage", [_delete, _symlink, _binary, _directory, _drop_game_0])
 def test_damaged_metrics_csv_is_refused(unfinished, damage):
     damage(unfinished / "metrics.csv")
     before = files(unfinished)

@@ -19,35 +19,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import ENV, biodream, one_line
 from safetensors.torch import load_file, save_file
 
 from biodream.runs import run_finished
 
-_SCRIPT = Path(sys.executable).with_name("biodream")
-BIODREAM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "biodream.cli"]
-ENV = dict(os.environ, PYTHONWARNINGS="ignore")
 RUN = ["--preset", "debug", "-B", "1", "--no-progress"]
 SECRET = "the user's file, not biodream's\n"
-
-
-def biodream(*args, cwd=None, timeout=300) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [*BIODREAM, *map(str, args)],
-        capture_output=True,
-        text=True,
-        env=ENV,
-        timeout=timeout,
-        cwd=cwd,
-    )
-
-
-def one_line(p: subprocess.CompletedProcess, code: int = 2) -> str:
-    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
-    lines = [ln for ln in lines if "A.L.E" not in ln and "Stella" not in ln]
-    lines = [ln for ln in lines if not ln.startswith("biodream: note")]
-    assert p.returncode == code and len(lines) == 1, (p.returncode, p.stderr)
-    assert "Traceback" not in p.stderr
-    return lines[0]
 
 
 @pytest.fixture(scope="module")

@@ -6,14 +6,14 @@ is run on it."""
 from __future__ import annotations
 
 import csv
+import importlib
 import json
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-
-from tests.test_cli import one_line_error, run
+from conftest import biodream, one_line
 
 pytest.importorskip("gymnasium")
 
@@ -22,8 +22,8 @@ pytest.importorskip("gymnasium")
 def tiny(tmp_path_factory):
     root = tmp_path_factory.mktemp("interop")
     out, tb = root / "run", root / "tb"
-    p = run("train", "--preset", "debug", "--no-progress", "-B", "2", "--games", "4",
-            "--record", "3", "--out", str(out), "--tensorboard", str(tb))  # fmt: skip
+    p = biodream("train", "--preset", "debug", "--no-progress", "-B", "2", "--games", "4",
+                 "--record", "3", "--out", str(out), "--tensorboard", str(tb))  # fmt: skip
     assert p.returncode == 0, p.stderr
     return out, tb
 
@@ -95,14 +95,15 @@ def test_tensorboard_from_reproduce_workers_and_sweep(tmp_path):
     pytest.importorskip("tensorboard")
     tb = tmp_path / "tb"
     out = str(tmp_path / "fig2c")
-    p = run("reproduce", "fig2c", "-B", "2", "--games", "3", "--preset", "debug", "--jobs", "2",
-            "--no-progress", "--out", out, "--tensorboard", str(tb))  # fmt: skip
+    p = biodream("reproduce", "fig2c", "-B", "2", "--games", "3", "--preset", "debug",
+                 "--jobs", "2", "--no-progress", "--out", out,
+                 "--tensorboard", str(tb))  # fmt: skip
     assert p.returncode == 0, p.stderr
     for cond in ("no-dreaming", "dreaming"):
         assert _equal_to_metrics(tmp_path / "fig2c" / cond, tb / cond) == 6
     sw, tbs = str(tmp_path / "sw"), str(tmp_path / "tbs")
-    p = run("sweep", "--grid", "agent.c_y=3,5", "--games", "2", "--preset", "debug",
-            "--no-progress", "--out", sw, "--tensorboard", tbs)  # fmt: skip
+    p = biodream("sweep", "--grid", "agent.c_y=3,5", "--games", "2", "--preset", "debug",
+                 "--no-progress", "--out", sw, "--tensorboard", tbs)  # fmt: skip
     assert p.returncode == 0, p.stderr
     for point in ("agent.c_y=3", "agent.c_y=5"):
         assert _equal_to_metrics(tmp_path / "sw" / point, tmp_path / "tbs" / point) == 2
@@ -146,7 +147,7 @@ def test_tensorboard_missing_package_is_one_line(tmp_path):
         f"'--out', {str(tmp_path / 'r')!r}, '--tensorboard', {str(tmp_path / 'tb')!r}]))"
     )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert "tensorboard" in one_line_error(p)
+    assert "tensorboard" in one_line(p)
 
 
 # ----------------------------------------------------------------------------- DreamEnv
@@ -180,7 +181,7 @@ def test_gym_make_dream_passes_check_env_without_a_warning(tiny):
     import gymnasium as gym
     from gymnasium.utils.env_checker import check_env
 
-    import biodream  # noqa: F401 - registers biodream/Dream-v0
+    importlib.import_module("biodream")  # registers biodream/Dream-v0
 
     env = gym.make("biodream/Dream-v0", run_dir=tiny[0], realization=1, render_mode="rgb_array")
     assert env.spec is not None and env.spec.id == "biodream/Dream-v0"
@@ -203,8 +204,8 @@ def test_dream_env_renders_pong_ram_as_the_world_draws_it(tmp_path):
     from biodream.worlds.atari import draw_pong
 
     out = tmp_path / "pong"
-    p = run("train", "--preset", "debug", "--world", "pong-ram", "--no-progress", "-B", "1",
-            "--games", "1", "--out", str(out))  # fmt: skip
+    p = biodream("train", "--preset", "debug", "--world", "pong-ram", "--no-progress", "-B", "1",
+                 "--games", "1", "--out", str(out))  # fmt: skip
     assert p.returncode == 0, p.stderr
     env = DreamEnv(out, render_mode="rgb_array")
     obs, _ = env.reset(seed=1)
@@ -242,7 +243,9 @@ def test_nir_read_back_keeps_every_weight(tiny, tmp_path):
     from safetensors.numpy import load_file
 
     out, _ = tiny
-    p = run("export", str(out), "--format", "nir", "--realization", "1", "--out", str(tmp_path))
+    p = biodream(
+        "export", str(out), "--format", "nir", "--realization", "1", "--out", str(tmp_path)
+    )
     assert p.returncode == 0, p.stderr
     w = {k: v[1] for k, v in load_file(str(out / "weights.safetensors")).items()}
     cfg = json.loads((out / "config.json").read_text())
@@ -351,7 +354,7 @@ def test_missing_nir_names_the_nir_extra(tiny, tmp_path):
         f"sys.exit(main(['export', {str(tiny[0])!r}, '--out', {str(tmp_path)!r}]))"
     )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert "biodream[nir]" in one_line_error(p)
+    assert "biodream[nir]" in one_line(p)
 
 
 # ----------------------------------------------------------------------------- cost
@@ -359,7 +362,7 @@ def test_missing_nir_names_the_nir_extra(tiny, tmp_path):
 
 def test_stats_counts_from_metrics_and_config(tiny):
     out, _ = tiny
-    p = run("stats", str(out))
+    p = biodream("stats", str(out))
     assert p.returncode == 0, p.stderr
     assert "SynOp" in p.stdout and "23.6 pJ" in p.stdout
     rep = json.loads((out / "cost.json").read_text())
@@ -393,4 +396,4 @@ def test_stats_counts_from_metrics_and_config(tiny):
 )
 def test_interop_bad_input_is_one_line(tiny, args, words):
     args = [str(tiny[0]) if a == "RUN" else a for a in args]
-    assert words in one_line_error(run(*args))
+    assert words in one_line(biodream(*args))

@@ -14,8 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from tests.test_cli import one_line_error, run
+from conftest import biodream, one_line
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -23,8 +22,8 @@ ROOT = Path(__file__).resolve().parent.parent
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     out = tmp_path_factory.mktemp("i29") / "run"
-    p = run("train", "--preset", "debug", "--no-progress", "-B", "2", "--games", "4",
-            "--out", str(out))  # fmt: skip
+    p = biodream("train", "--preset", "debug", "--no-progress", "-B", "2", "--games", "4",
+                 "--out", str(out))  # fmt: skip
     assert p.returncode == 0, p.stderr
     return out
 
@@ -55,47 +54,49 @@ def test_import_biodream_exports_the_api_lazily():
 
 
 def test_version_and_python_m_biodream():
-    import biodream
+    from biodream import __version__
 
     p = subprocess.run([sys.executable, "-m", "biodream", "--version"], capture_output=True,
                        text=True, timeout=60)  # fmt: skip
-    assert p.returncode == 0 and p.stdout.strip() == f"biodream {biodream.__version__}"
-    assert run("--version").stdout.strip() == p.stdout.strip()
+    assert p.returncode == 0 and p.stdout.strip() == f"biodream {__version__}"
+    assert biodream("--version").stdout.strip() == p.stdout.strip()
     p = subprocess.run([sys.executable, "-m", "biodream", "worlds"], capture_output=True,
                        text=True, timeout=60)  # fmt: skip
     assert p.returncode == 0 and "pong-ram" in p.stdout
     bad = subprocess.run([sys.executable, "-m", "biodream", "nonsense"], capture_output=True,
                          text=True, timeout=60)  # fmt: skip
-    assert "invalid choice" in one_line_error(bad)
+    assert "invalid choice" in one_line(bad)
 
 
 def test_list_fits_100_columns_and_has_json():
-    p = run("list")
+    p = biodream("list")
     assert p.returncode == 0
     assert max(len(line) for line in p.stdout.splitlines()) <= 100
-    data = json.loads(run("list", "--json").stdout)
+    data = json.loads(biodream("list", "--json").stdout)
     fig2c = next(d for d in data if d["panel"] == "fig2c")
     assert fig2c["realizations"] == 10 and "dreaming" in fig2c["conditions"]
 
 
 def test_status_of_committed_data_is_data_only_not_stopped():
     out = ROOT / "docs" / "results" / "dream-readouts"
-    p = run("reproduce", "dream-readouts", "--out", str(out), "--status")
+    p = biodream("reproduce", "dream-readouts", "--out", str(out), "--status")
     assert p.returncode == 0, p.stderr
     line = next(ln for ln in p.stdout.splitlines() if "population code, fixed W, dreaming" in ln)
     assert "data only" in line and "1000/1000" in line and line.endswith("0.0 h")
     assert "stopped" not in p.stdout
-    data = json.loads(run("reproduce", "dream-readouts", "--out", str(out), "--status",
-                          "--json").stdout)  # fmt: skip
+    data = json.loads(biodream("reproduce", "dream-readouts", "--out", str(out), "--status",
+                               "--json").stdout)  # fmt: skip
     rows = {r["condition"]: r for r in data["dream-readouts"]}
     assert rows["fixed W, dreaming"]["state"] == "data only"
     assert rows["fixed W, dreaming"]["games"] == 1000
 
 
 def test_compare_against_with_short_runs_is_one_line_before_any_table(tiny):
-    p = run("compare", f"a={tiny}", f"b={tiny}", "--against", "a")
-    assert "--from-game" in one_line_error(p) and p.stdout == ""
-    p = run("compare", f"a={tiny}", f"b={tiny}", "--against", "a", "--from-game", "0", "--json")
+    p = biodream("compare", f"a={tiny}", f"b={tiny}", "--against", "a")
+    assert "--from-game" in one_line(p) and p.stdout == ""
+    p = biodream(
+        "compare", f"a={tiny}", f"b={tiny}", "--against", "a", "--from-game", "0", "--json"
+    )
     assert p.returncode == 0, p.stderr
     data = json.loads(p.stdout)
     assert [r["condition"] for r in data["stats"]["rows"]] == ["a", "b"]
@@ -103,13 +104,13 @@ def test_compare_against_with_short_runs_is_one_line_before_any_table(tiny):
 
 
 def test_stats_json(tiny):
-    p = run("stats", str(tiny), "--json")
+    p = biodream("stats", str(tiny), "--json")
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout) == json.loads((tiny / "cost.json").read_text())
 
 
 def test_dream_from_step_out_of_range_fails_before_playing(tiny):
-    assert "--from-step 500" in one_line_error(run("dream", str(tiny), "--from-step", "500"))
+    assert "--from-step 500" in one_line(biodream("dream", str(tiny), "--from-step", "500"))
     assert not (tiny / "dream").exists()  # nothing played, nothing written
 
 

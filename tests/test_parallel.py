@@ -5,20 +5,15 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 import torch
+from conftest import biodream, main_error
 
 from biodream import cli, parallel, stats
 from biodream.sweep import GridPoint, grid_points, parse_grid
 
-_SCRIPT = Path(sys.executable).with_name("biodream")
-BIODREAM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "biodream.cli"]
-ENV = dict(os.environ, PYTHONWARNINGS="ignore")
 TINY = ["--preset", "debug", "--games", "3", "-B", "2", "--no-progress"]
 
 
@@ -28,20 +23,6 @@ def _keep_torch_threads():
     n = torch.get_num_threads()
     yield
     torch.set_num_threads(n)
-
-
-def one_line_error(code: int, capsys) -> str:
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
-
-
-def _biodream(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [*BIODREAM, *args], capture_output=True, text=True, env=ENV, cwd=cwd, timeout=300
-    )
 
 
 # --------------------------------------------------------------------------- the grid
@@ -93,7 +74,7 @@ def test_tiny_sweep_trains_each_point_and_skips_it_after(tmp_path, capsys):
     assert cli.main([*sweep, "--set", "model.lr_W=0.002"]) == 0  # again: nothing to train
     assert stamps() == before
     # a point whose directory holds another config is refused, nothing is touched
-    line = one_line_error(cli.main([*sweep, "--set", "model.lr_W=0.003"]), capsys)
+    line = main_error(cli.main([*sweep, "--set", "model.lr_W=0.003"]), capsys)
     assert "another config" in line and "model.lr_W" in line
     assert stamps() == before
 
@@ -116,14 +97,14 @@ def test_tiny_sweep_trains_each_point_and_skips_it_after(tmp_path, capsys):
 )
 def test_bad_sweep_is_one_line_exit_2(tmp_path, capsys, args, needle):
     out = tmp_path / "sweep"
-    assert needle in one_line_error(cli.main(["sweep", *TINY, "--out", str(out), *args]), capsys)
+    assert needle in main_error(cli.main(["sweep", *TINY, "--out", str(out), *args]), capsys)
     assert not out.exists()
 
 
 def test_without_ray_the_error_says_how_to_install_it(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     args = ["reproduce", "fig2c", *TINY, "--backend", "ray", "--out", str(tmp_path / "x")]
-    line = one_line_error(cli.main(args), capsys)
+    line = main_error(cli.main(args), capsys)
     assert "Ray is not installed: pip install 'biodream[ray]'" in line
     with pytest.raises(parallel.TaskError, match="Ray is not installed"):
         parallel.run_tasks([], backend="ray")
@@ -141,9 +122,9 @@ def test_ray_backend_gives_the_local_numbers(tmp_path):
     pytest.importorskip("ray")
     common = ["reproduce", "fig2c", "--preset", "debug", "--games", "2", "-B", "2"]
     common += ["--jobs", "2", "--no-progress"]
-    ray_run = _biodream(*common, "--backend", "ray", "--out", "ray", cwd=tmp_path)
+    ray_run = biodream(*common, "--backend", "ray", "--out", "ray", cwd=tmp_path)
     assert ray_run.returncode == 0, ray_run.stderr[-3000:]
-    local = _biodream(*common, "--backend", "local", "--out", "local", cwd=tmp_path)
+    local = biodream(*common, "--backend", "local", "--out", "local", cwd=tmp_path)
     assert local.returncode == 0, local.stderr[-3000:]
     for cond in ("no-dreaming", "dreaming"):
         a, b = tmp_path / "ray" / cond, tmp_path / "local" / cond
@@ -154,14 +135,14 @@ def test_ray_backend_gives_the_local_numbers(tmp_path):
     assert stats_csv[0] == stats_csv[1]
     assert (tmp_path / "ray" / "fig2c.png").exists()
     # `figure` reads what the Ray tasks wrote like any other run
-    fig = _biodream("figure", "fig2c", "ray", cwd=tmp_path)
+    fig = biodream("figure", "fig2c", "ray", cwd=tmp_path)
     assert fig.returncode == 0, fig.stderr[-3000:]
 
 
 def test_ray_sweep_reports_the_failing_point_in_one_line(tmp_path):
     """A task that fails on a Ray worker: one line naming its directory and the cause."""
     pytest.importorskip("ray")
-    p = _biodream(
+    p = biodream(
         "sweep", *TINY, "--world", "toy-bandit", "--backend", "ray", "--jobs", "2",
         "--grid", "world_options.rewarded=1,7", "--out", str(tmp_path / "s"),
     )  # fmt: skip

@@ -1,5 +1,6 @@
-"""Runs that survive: kill -9 at any moment, Ctrl-C, damaged checkpoints, NaN weights,
-and bad input that ends in one line and exit code 2 without touching what is on disk.
+"""Runs that survive: kill -9 at any moment, Ctrl-C, NaN weights, and bad input that ends
+in one line and exit code 2 without touching what is on disk (damaged or edited files of a
+run directory: tests/test_hostile.py).
 
 A run killed and resumed (any number of times) must write exactly the metrics.csv and
 weights.safetensors of a run never interrupted: byte for byte, no row missing or twice.
@@ -12,15 +13,14 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import torch
+from conftest import BIODREAM, ENV, main_error
 
 from biodream import cli
 from biodream.config import resolve
@@ -36,9 +36,6 @@ from biodream.training import (
 from biodream.training import _rows as game_rows
 from biodream.worlds import WORLDS
 
-_SCRIPT = Path(sys.executable).with_name("biodream")
-BIODREAM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "biodream.cli"]
-ENV = dict(os.environ, PYTHONWARNINGS="ignore")
 B = 2
 GAMES = 12
 RUN = ["--preset", "debug", "--games", str(GAMES), "-B", str(B), "--checkpoint-every", "3"]
@@ -86,10 +83,6 @@ def _wait_for(p: subprocess.Popen, ready, timeout: float = 120.0) -> None:
         time.sleep(0.003)
 
 
-def _files(run_dir: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(run_dir)): p.read_bytes() for p in run_dir.rglob("*") if p.is_file()}
-
-
 @pytest.fixture(autouse=True, scope="module")
 def _keep_torch_threads():
     """``cli.main`` sets one torch thread (as the script does); give the others back."""
@@ -106,14 +99,6 @@ def baselines(tmp_path_factory):
     for k, v in VARIANTS.items():
         assert cli.main(["train", *RUN, *v, "--out", str(root / k)]) == 0, k
     return {k: root / k for k in VARIANTS}
-
-
-def one_line_error(code: int, capsys) -> str:
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 # --------------------------------------------------------------------------- kill -9
@@ -199,43 +184,6 @@ def test_ctrl_c_stops_after_the_game_with_a_checkpoint_and_resumes(tmp_path, bas
 # --------------------------------------------------------------------------- checkpoints
 
 
-@pytest.fixture
-def unfinished(tmp_path, baselines):
-    """A copy of the plain Pong baseline as if it had stopped at its last checkpoint."""
-    d = tmp_path / "run"
-    shutil.copytree(baselines["pong"], d)
-    (d / "DONE").unlink()
-    (d / "weights.safetensors").unlink()
-    return d
-
-
-def _truncate(b: bytes) -> bytes:
-    return b[: len(b) // 2]
-
-
-def _flip_data(b: bytes) -> bytes:  # one bit in the tensor data, the header intact
-    i = len(b) - 100
-    return b[:i] + bytes([b[i] ^ 1]) + b[i + 1 :]
-
-
-def _bad_header(b: bytes) -> bytes:
-    return b"\xff" * 8 + b[8:]
-
-
-@pytest.mark.parametrize(
-    "damage",
-    [_truncate, _flip_data, _bad_header, lambda b: b""],
-    ids=["truncated", "one-bit-flipped", "bad-header", "empty"],
-)
-def test_damaged_checkpoint_is_one_line_and_touches_nothing(unfinished, capsys, damage):
-    state = unfinished / "checkpoint" / "state.safetensors"
-    state.write_bytes(damage(state.read_bytes()))
-    before = _files(unfinished)
-    line = one_line_error(cli.main(["train", "--resume", str(unfinished), "--no-progress"]), capsys)
-    assert "state.safetensors" in line and "checkpoint" in line
-    assert _files(unfinished) == before
-
-
 def _weights(sys_) -> dict[str, torch.Tensor]:
     return {
         f"{m}.{n}": getattr(getattr(sys_, m), n).clone()
@@ -279,7 +227,7 @@ def test_diverging_run_stops_with_one_line_and_keeps_its_good_checkpoint(tmp_pat
     d = tmp_path / "run"
     args = ["train", "--preset", "debug", "--games", "8", "-B", str(B), "--start-learn", "3"]
     args += ["--checkpoint-every", "2", "--set", "agent.lr_W=1e38", "--no-progress"]
-    line = one_line_error(cli.main([*args, "--out", str(d)]), capsys)
+    line = main_error(cli.main([*args, "--out", str(d)]), capsys)
     assert "NaN" in line and "checkpoint" in line
     # the agent starts learning at game 3 and its W overflows there: games 0-2 are kept
     assert _games_done(d) == 2 and _rows(d) == 3 * B
@@ -295,39 +243,14 @@ def test_diverging_run_stops_with_one_line_and_keeps_its_good_checkpoint(tmp_pat
 
 def test_resume_of_a_directory_that_holds_no_run(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
-    line = one_line_error(cli.main(["train", "--resume", str(tmp_path / "empty")]), capsys)
+    line = main_error(cli.main(["train", "--resume", str(tmp_path / "empty")]), capsys)
     assert "not a run directory" in line
-    line = one_line_error(cli.main(["train", "--resume", str(tmp_path / "missing")]), capsys)
+    line = main_error(cli.main(["train", "--resume", str(tmp_path / "missing")]), capsys)
     assert "not a run directory" in line
-
-
-@pytest.mark.parametrize("text", ["{not json", '{"agent": {"N": -1}}', "[1, 2]", ""])
-def test_resume_with_a_broken_config_json(tmp_path, capsys, text):
-    d = tmp_path / "run"
-    d.mkdir()
-    (d / "config.json").write_text(text)
-    line = one_line_error(cli.main(["train", "--resume", str(d)]), capsys)
-    assert "config.json" in line
-    assert (d / "config.json").read_text() == text and len(list(d.iterdir())) == 1
-
-
-def test_resume_with_damaged_metrics(unfinished, capsys):
-    """Rows the checkpoint covers are missing: refuse rather than write a gap."""
-    path = unfinished / "metrics.csv"
-    lines = path.read_text().splitlines(keepends=True)
-    path.write_text("".join(lines[:1] + lines[3:]))  # game 0 gone
-    before = _files(unfinished)
-    line = one_line_error(cli.main(["train", "--resume", str(unfinished)]), capsys)
-    assert "metrics.csv" in line and _files(unfinished) == before
-
-
-def test_resume_refuses_new_condition_options(unfinished, capsys):
-    line = one_line_error(cli.main(["train", "--resume", str(unfinished), "--games", "20"]), capsys)
-    assert "--resume" in line and "games" in line
 
 
 def test_unknown_panel(tmp_path, capsys):
-    line = one_line_error(cli.main(["reproduce", "fig9z", "--out", str(tmp_path / "x")]), capsys)
+    line = main_error(cli.main(["reproduce", "fig9z", "--out", str(tmp_path / "x")]), capsys)
     assert "unknown panel" in line and "fig2c" in line
     assert not (tmp_path / "x").exists()
 
@@ -346,5 +269,5 @@ def test_unknown_panel(tmp_path, capsys):
 def test_bad_world_option_or_number_leaves_no_run_behind(tmp_path, capsys, args, needle):
     out = tmp_path / "x"
     code = cli.main(["train", "--preset", "debug", "--games", "1", "--out", str(out), *args])
-    assert needle in one_line_error(code, capsys)
+    assert needle in main_error(code, capsys)
     assert not out.exists()

@@ -1,0 +1,66 @@
+"""What the tests of the command line share: ``biodream`` run as a user runs it (a
+subprocess) and the check that an error is one line.
+
+Import them as ``from conftest import biodream, one_line`` (pytest puts ``tests/`` on the
+path); ``main_error`` is ``one_line`` for ``biodream.cli.main`` run in the test's process.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+_SCRIPT = Path(sys.executable).with_name("biodream")
+BIODREAM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "biodream.cli"]
+"""The ``biodream`` console script beside this Python, else ``python -m biodream.cli``."""
+ENV = dict(os.environ, PYTHONWARNINGS="ignore")
+
+NOISE = ("A.L.E", "Stella")
+"""Lines of the emulator's banner, not biodream's."""
+
+
+def biodream(*args, cwd=None, timeout: float = 300, env=None) -> subprocess.CompletedProcess:
+    """``biodream ARGS`` in a subprocess (each argument as ``str``), its output captured."""
+    return subprocess.run(
+        [*BIODREAM, *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=ENV if env is None else env,
+        cwd=cwd,
+        timeout=timeout,
+    )
+
+
+def start(*args) -> subprocess.Popen:
+    """``biodream ARGS`` started in the background (stdout dropped, stderr piped)."""
+    return subprocess.Popen(
+        [*BIODREAM, *map(str, args)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
+
+
+def one_line(p: subprocess.CompletedProcess, code: int = 2) -> str:
+    """The one line a failed command printed on stderr: exit code ``code``, no traceback,
+    nothing else but the emulator's banner and ``biodream: note`` lines (advice, not
+    errors)."""
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    lines = [ln for ln in lines if not any(n in ln for n in NOISE)]
+    lines = [ln for ln in lines if not ln.startswith("biodream: note")]
+    assert p.returncode == code and len(lines) == 1, (p.returncode, p.stdout, p.stderr)
+    assert "Traceback" not in p.stderr
+    return lines[0]
+
+
+def main_error(code: int, capsys) -> str:
+    """The same for ``biodream.cli.main`` called in this process (its exit code, and what
+    ``capsys`` caught on stderr)."""
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
