@@ -21,15 +21,12 @@ NOISE = ("A.L.E", "Stella")
 """Lines of the emulator's banner, not biodream's."""
 
 
-def biodream(*args, cwd=None, timeout: float = 300, env=None) -> subprocess.CompletedProcess:
-    """``biodream ARGS`` in a subprocess (each argument as ``str``), its output captured."""
+def biodream(*args, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
+    """``biodream ARGS`` in a subprocess (each argument as ``str``), its output captured;
+    ``kw`` (``cwd``, ``env``, ``preexec_fn``, ...) goes to ``subprocess.run``."""
+    kw.setdefault("env", ENV)
     return subprocess.run(
-        [*BIODREAM, *map(str, args)],
-        capture_output=True,
-        text=True,
-        env=ENV if env is None else env,
-        cwd=cwd,
-        timeout=timeout,
+        [*BIODREAM, *map(str, args)], capture_output=True, text=True, timeout=timeout, **kw
     )
 
 
