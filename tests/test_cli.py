@@ -459,5 +459,5 @@ def test_reproduce_status_shows_each_condition_and_trains_nothing(tmp_path):
     assert "running" in rows[l1] and "100/2000" in rows[l1] and rows[l1].endswith("0.8 h")
     assert "stopped" in rows[l2] and "0.1 h" in rows[l2] and rows[l2].endswith("0.4 h")
     assert "not started" in rows[dirs[3][0]] and rows[dirs[3][0]].endswith("?")
-    assert "left: 1.2 h of one core" in p.stdout and "2 biodream(s) not started" in p.stdout
+    assert "left: 1.2 h of one core" in p.stdout and "2 run(s) not started" in p.stdout
     assert sorted(q.relative_to(tmp_path) for q in tmp_path.rglob("*")) == before  # no training
