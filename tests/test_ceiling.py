@@ -16,9 +16,10 @@ from safetensors.torch import load_file
 
 from biodream import ceiling, training
 from biodream.config import resolve
-from biodream.phases import awake, branch
+from biodream.phases import awake
 from biodream.runs import METRICS, metrics_columns
 from biodream.training import build_system, train
+from biodream.variants.branch import branch
 from biodream.worlds import make_world
 
 BASE = [
@@ -113,18 +114,18 @@ def test_r_star_before_is_the_models_reward_trace():
     "extra", [[], ["phases.dream_stop_out_of_play=true", "phases.dream_baseline=0.9"]]
 )
 def test_with_the_models_dynamics_and_reward_it_is_todays_branch(extra):
-    """ceiling.rollout with both options at model is phases.branch: same Σ r̂, same update."""
+    """ceiling.rollout with both options at model is the branched dream: same Σ r̂, same update."""
     a, b = build_system(cfg_of(extra)), build_system(cfg_of(extra))
-    awake(a, 0)
-    awake(b, 0)
+    carry_a, carry_b = awake(a, 0).carry, awake(b, 0).carry
     for k in range(2):
-        ret_a = branch(a, 0, k)
-        ret_b, sim = ceiling.rollout(b, 0, k)
+        ret_a = branch(a, 0, k, carry_a)
+        ret_b, sim = ceiling.rollout(b, 0, k, carry_b)
         np.testing.assert_array_equal(ret_a, ret_b)
         assert not sim.any()
     for name in ("W", "R_pi"):
         assert torch.equal(getattr(a.agent, name), getattr(b.agent, name))
-    assert torch.equal(a.r_base, b.r_base)
+    if "baseline" in a.variants:
+        assert torch.equal(a.variants["baseline"].b, b.variants["baseline"].b)
 
 
 KS = range(6)
@@ -134,38 +135,38 @@ KS = range(6)
 def traces():
     """Branched dreams 0-5 (of 20 steps) after game 0 in each of the four conditions, from the same
     weights and game (no dream update, so that every k starts from the same networks):
-    {(dynamics, reward): (system, [(trace, Σ credit, emulator steps) per k])}."""
+    {(dynamics, reward): (system, [(trace, Σ credit, emulator steps) per k], game 0's carry)}."""
     out = {}
     for dyn, rew in CONDITIONS:
         sets = ["agent.learn_dream=false", "phases.T_branch=20", *ceiling_sets(dyn, rew)]
         system = build_system(cfg_of(sets))
-        awake(system, 0)
+        carry = awake(system, 0).carry
         before = [w.get_state() for w in system.worlds]
         runs = []
         for k in KS:
             tr: dict = {}
-            ret, sim = ceiling.rollout(system, 0, k, tr)
+            ret, sim = ceiling.rollout(system, 0, k, carry, tr)
             assert [w.get_state() for w in system.worlds] == before  # the real game put back
             runs.append((tr, ret, sim))
-        out[dyn, rew] = (system, runs)
+        out[dyn, rew] = (system, runs, carry)
     return out
 
 
 def test_each_condition_changes_only_what_it_names(traces):
-    _, mm = traces["model", "model"]
+    _, mm, _ = traces["model", "model"]
     for tr, _, sim in mm:
         assert sim.sum() == 0 and "xi_true" not in tr
     # every condition starts at the same real state and takes the same first action
-    for (_, runs), k in ((v, k) for v in traces.values() for k in KS):
+    for (_, runs, _), k in ((v, k) for v in traces.values() for k in KS):
         tr, t0 = runs[k][0], mm[k][0]
         np.testing.assert_array_equal(tr["start"], t0["start"])
         for key in ("xi", "action", "r_hat", "dxi_hat"):
             np.testing.assert_array_equal(tr[key][0], t0[key][0], err_msg=key)
     credited = 0.0
     for dyn in ("model", "emulator"):
-        _, with_m = traces[dyn, "model"]
-        system, with_e = traces[dyn, "emulator"]
-        _, rewards = system.game_states
+        _, with_m, _ = traces[dyn, "model"]
+        system, with_e, carry = traces[dyn, "emulator"]
+        _, rewards = carry.states
         for (tm, ret_m, _), (te, ret_e, sim_e) in zip(with_m, with_e, strict=True):
             # the reward option touches only the credit: ξ, actions and the model's
             # predictions are the same dream's
@@ -188,8 +189,8 @@ def test_each_condition_changes_only_what_it_names(traces):
     assert credited > 0  # some true reward was credited (else the check above is empty)
     # the dynamics option: the agent reads the emulator's ξ, which is the real game's state
     # at the branch start stepped on the agent's actions (replayed in a fresh emulator)
-    system, runs = traces["emulator", "emulator"]
-    states, _ = system.game_states
+    system, runs, carry = traces["emulator", "emulator"]
+    states, _ = carry.states
     for te, _, _ in runs:
         for i in range(1, len(te["xi"])):
             np.testing.assert_array_equal(te["xi"][i], te["xi_true"][i - 1])
@@ -202,7 +203,7 @@ def test_each_condition_changes_only_what_it_names(traces):
                 np.testing.assert_array_equal(x, te["xi_true"][i][b])
                 assert r == te["r_true"][i][b]
     # with the model's dynamics the agent reads the model's ξ, not the emulator's
-    _, runs = traces["model", "emulator"]
+    _, runs, _ = traces["model", "emulator"]
     assert not all(
         np.array_equal(np.stack(te["xi"][1:]), np.stack(te["xi_true"][:-1])) for te, _, _ in runs
     )

@@ -48,8 +48,8 @@ def test_fast_agent_aggregate_equals_online_form(n_fut):
             dtype="float64",
         )
         sys = build_system(cfg)
-        awake(sys, 0)
-        dream(sys, 0, 0)
+        carry = awake(sys, 0).carry
+        dream(sys, 0, 0, carry=carry)
         awake(sys, 1)
         out.append(_weights(sys))
     init = build_system(cfg)
@@ -234,8 +234,8 @@ def test_compiled_model_kernel_equals_torch_adam():
         sys = build_system(cfg)
         assert (sys.model.fused is not None) == (kernel == "compiled")
         for g in range(3):
-            awake(sys, g)
-            dream(sys, g, 0)
+            carry = awake(sys, g).carry
+            dream(sys, g, 0, carry=carry)
         out[kernel] = (_weights(sys), sys.model.state_tensors())
     for k, w in out["torch"][0].items():
         torch.testing.assert_close(w, out["compiled"][0][k], rtol=1e-10, atol=1e-13)
@@ -283,9 +283,9 @@ def test_sparse_input_equals_the_dense_product(module, n_fut, learning):
         assert net.sparse == (kernel == "sparse")
         rates = []
         for g in range(3):
-            awake(sys, g)
+            carry = awake(sys, g).carry
             rates.append(float(net.state.s_bar.mean()))
-            dream(sys, g, 0)
+            dream(sys, g, 0, carry=carry)
         assert (net._W_T is not None) == (kernel == "sparse")  # the recursion ran
         out[kernel] = _weights(sys)
     assert max(rates) > 0.01  # the module spiked: the gather had work
@@ -327,8 +327,8 @@ def test_every_tensor_on_the_configured_device_and_dtype(dtype):
         device="cpu",
     )
     sys = build_system(cfg)
-    awake(sys, 0)
-    dream(sys, 0, 0)
+    carry = awake(sys, 0).carry
+    dream(sys, 0, 0, carry=carry)
     want = getattr(torch, dtype)
     tensors = {f"agent.{k}": getattr(sys.agent, k) for k in ("W", "W_in", "R_pi", "pi")}
     tensors |= {f"model.{k}": getattr(sys.model, k) for k in ("W", "W_in", "R_xi", "R_r")}

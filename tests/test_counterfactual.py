@@ -58,9 +58,9 @@ def test_the_instrument_on_a_tiny_run(run, tmp_path):
                   branch_dynamics="emulator", branch_reward="model")  # fmt: skip
     system, _ = trained_system(run, cfg)
     system.agent.capture = []
-    awake(system, 2 + cf.GAME_OFFSET)
-    states, _ = system.game_states
-    xs = system.game_inputs[0]
+    carry = awake(system, 2 + cf.GAME_OFFSET).carry
+    states, _ = carry.states
+    xs = carry.inputs.xi
     for s, j in enumerate((0, 20, 40)):
         np.testing.assert_array_equal(d["xi0"][s], xs[5 + j].numpy())
         for a in range(K):

@@ -18,9 +18,11 @@ from safetensors.torch import load_file
 
 from biodream import diagnose, training
 from biodream.config import ConfigError, resolve
-from biodream.phases import GATE_GAMES, _shifted, imagine
+from biodream.phases import Uniforms, imagine
 from biodream.plasticity import reward_baseline
 from biodream.training import build_system, train
+from biodream.variants.branch import _shifted
+from biodream.variants.gate import GATE_GAMES
 from biodream.worlds.base import IN_PLAY
 
 BASE = [
@@ -191,13 +193,13 @@ def test_a_stopped_dream_keeps_the_evidence_before_the_stop():
         sys.agent.restore(start[0])
         sys.model.restore(start[1])
         ev = sys.evidence(n)
-        traj, ret = imagine(sys, xi0, steps, ev, u, stop=stop)
+        traj, ret = imagine(sys, xi0, steps, ev, Uniforms(u), dreaming=stop)
         return traj, ret, ev.total()
 
     traj, _, _ = go(n, False)
     out = traj[0, 5].clone()
     real = IN_PLAY["pong-ram"]
-    sys.in_play = lambda xi: real(xi) & ~(xi == out).all(-1)  # realization 0 leaves at 5
+    sys.variants["stop"].in_play = lambda xi: real(xi) & ~(xi == out).all(-1)  # 0 leaves at 5
     _, ret, (G_rec, G_out) = go(n, True)
     _, ret5, (G5_rec, G5_out) = go(5, False)
     _, ret_n, (Gn_rec, Gn_out) = go(n, False)
@@ -223,10 +225,10 @@ def test_gate_is_the_recent_error_below_its_running_median():
     rng = np.random.default_rng(0)
     errs = rng.random((3, 40))
     for g in range(40):
-        sys.note_game(type("R", (), {"model_xi_error": errs[:, g]})())
+        sys.variants["gate"].note(errs[:, g])
         means = [errs[:, max(0, h - GATE_GAMES + 1) : h + 1].mean(1) for h in range(g + 1)]
         want = means[-1] < np.median(np.stack(means, 1), 1)
-        assert sys.gate_open.tolist() == want.tolist(), g
+        assert sys.variants["gate"].open.tolist() == want.tolist(), g
 
 
 def test_gated_dreams_update_only_where_the_gate_is_open(default, tmp_path):

@@ -172,8 +172,8 @@ def test_dream_noops_are_unseen_env_steps():
         cfg = resolve("dynapse", TINY + [f"phases.dream_noops={n}"], world="pong-ram",
                       realizations=2)  # fmt: skip
         sys = build_system(cfg)
-        awake(sys, 0)
-        _, env = dream(sys, 0, 0)
+        carry = awake(sys, 0).carry
+        env = dream(sys, 0, 0, carry=carry).env_steps
         steps[n] = env
     np.testing.assert_array_equal(steps[17], steps[0] + 17)
     np.testing.assert_array_equal(steps[0], [1, 1])  # T_warmup = 0: one NOOP
@@ -204,9 +204,9 @@ def test_dynapse_preset_learns_readouts_only(tmp_path):
     sys = build_system(cfg)
     R0 = sys.agent.R_pi.clone()
     for g in range(3):
-        awake(sys, g)
+        carry = awake(sys, g).carry
         sys.model.R_r.fill_(0.01)  # a dreamed reward (6-step games see none)
-        dream(sys, g, 0)
+        dream(sys, g, 0, carry=carry)
     assert (sys.agent.W == 0).all() and (sys.model.W == 0).all()
     assert not torch.equal(sys.agent.R_pi, R0)
     assert sys.model.R_xi.abs().sum() > 0

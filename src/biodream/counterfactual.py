@@ -40,7 +40,7 @@ import numpy as np
 import torch
 
 from .diagnose import _config
-from .phases import ACTION, System, _u, awake
+from .phases import ACTION, Carry, System, _u, awake
 from .runs import RunError, read_config
 from .watch import trained_system
 from .worlds.base import IN_PLAY, step_all
@@ -82,8 +82,8 @@ def counterfactual(
     sim_steps = 0
     for i in range(games):
         g = cfg.games + GAME_OFFSET + i
-        awake(system, g)
-        got, n = _game(system, g, H, every)
+        carry = awake(system, g).carry
+        got, n = _game(system, g, carry, H, every)
         sim_steps += n
         for key, v in got.items():
             parts.setdefault(key, []).append(v)
@@ -105,13 +105,16 @@ def counterfactual(
     return [path, out / "counterfactual.npz"]
 
 
-def _game(system: System, game: int, H: int, every: int) -> tuple[dict[str, np.ndarray], int]:
-    """The rollouts of one game: arrays with a leading axis of starts, then (K, H, B, ...)."""
+def _game(
+    system: System, game: int, carry: Carry, H: int, every: int
+) -> tuple[dict[str, np.ndarray], int]:
+    """The rollouts of one game (its ``carry``: inputs and emulator states): arrays with a
+    leading axis of starts, then (K, H, B, ...)."""
     ph = system.cfg.phases
     agent, model = system.agent, system.model
-    assert system.game_inputs is not None and system.game_states is not None
-    xs, acts, n_agent = system.game_inputs
-    states, _ = system.game_states
+    assert carry.inputs is not None and carry.states is not None
+    xs, acts, n_agent = carry.inputs
+    states, _ = carry.states
     K = system.spec.n_actions
     starts = list(range(0, int(n_agent.min()), every))
     saved = [w.clone_state() for w in system.worlds]

@@ -278,13 +278,11 @@ def diagnose(
         bases.append(bl)
         r_hat_sum.append(rs)
         r_real_sum.append(rr)
-        F0 = system.F_carry
         for form, options in forms.items():
             system.cfg = _config(cfg, n_fut=0, **options)
-            system.F_carry = F0
             dtr = Trace()
             system.agent.capture.clear()
-            ret, _ = dream(system, g, 0, dtr)
+            ret = dream(system, g, 0, dtr, carry=res.carry).ret  # each form from the game's F
             if i < half:  # the alignment compares half of them with the other real half
                 G_dream[form].append(_flat(system.agent.capture[-1]))
             dxi, _, _, r_hat = dtr.arrays()

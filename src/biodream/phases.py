@@ -4,18 +4,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 import torch
 
-from .config import Config, ConfigError
+from .config import Config
+from .hooks import Variants
 from .inputs import InputCode, n_inputs
 from .networks import Agent, ModelStep, Transition, WorldModel
-from .plasticity import PolicyEvidence, reward_baseline
+from .plasticity import PolicyEvidence
 from .recording import NullRecorder
-from .worlds.base import IN_PLAY, World, WorldSpec, step_all
+from .worlds.base import World, WorldSpec, step_all
 
 # Stream purposes: every random draw is keyed (seed, realization, game, purpose, k).
 INIT, WORLD, AWAKE, DREAM, PLAN, BRANCH = 0, 1, 2, 3, 4, 5
@@ -64,15 +65,10 @@ class System:
     xi_min: torch.Tensor  # (B, D) range of ξ observed awake
     xi_max: torch.Tensor
     xi_start: torch.Tensor  # (B, D) ξ_0 of the last awake game
-    F_carry: tuple[torch.Tensor, torch.Tensor] | None = None  # traces F a dream inherits
-    game_inputs: tuple[torch.Tensor, torch.Tensor, np.ndarray] | None = None
-    """``phases.dream_branch``: the last game's ξ (S+1, B, D), actions (S, B), agent steps (B,)."""
-    game_states: tuple[list[list], torch.Tensor] | None = None
-    """``phases.branch_dynamics=emulator`` or ``branch_reward=emulator`` (issue 25): the worlds'
-    :meth:`~biodream.worlds.base.World.clone_state` before each agent step of the last game
-    (its n agent steps x B) and the rewards of all its S steps (S, B)."""
     exact_world: bool = True
     """False once a resumed world could not be restored and restarted from its seed."""
+    variants: Variants = field(default_factory=Variants)
+    """The run's research variants behind their hooks (:mod:`biodream.variants` builds them)."""
 
     @classmethod
     def build(cls, cfg: Config, spec: WorldSpec, worlds: list[World]) -> System:
@@ -126,59 +122,6 @@ class System:
             if self.cfg.model.delta_clip is not None
             else self.spec.delta_clip
         )
-        ph, z = self.cfg.phases, torch.zeros(self.B, dtype=self.dtype, device=self.device)
-        self.r_base, self.r_var = z.clone(), z + 1.0  # phases.dream_baseline: b, σ²
-        self.gate_errors = np.zeros((self.B, 0))  # phases.dream_gate: model_xi_error per game
-        self.gate_open = np.ones(self.B, bool)
-        self.in_play = IN_PLAY.get(self.spec.name) if ph.dream_stop_out_of_play else None
-        if ph.dream_stop_out_of_play and self.in_play is None:
-            raise ConfigError(
-                f"phases.dream_stop_out_of_play: no ball-in-play test for world "
-                f"{self.spec.name!r} (known: {', '.join(IN_PLAY)})"
-            )
-
-    def extra_tensors(self) -> dict[str, torch.Tensor]:
-        """The state of the issue-15 options that a checkpoint must carry (none when off)."""
-        ph, t = self.cfg.phases, {}
-        if ph.dream_baseline is not None:
-            t["dream.baseline"], t["dream.baseline_var"] = self.r_base, self.r_var
-        if ph.dream_gate:
-            t["dream.gate_errors"] = torch.as_tensor(self.gate_errors.copy())
-        return t
-
-    def load_extra_tensors(self, t: dict[str, torch.Tensor]) -> None:
-        """Restore what :meth:`extra_tensors` saved (a missing entry raises KeyError)."""
-        ph = self.cfg.phases
-        if ph.dream_baseline is not None:
-            self.r_base.copy_(t["dream.baseline"])
-            self.r_var.copy_(t["dream.baseline_var"])
-        if ph.dream_gate:
-            self.gate_errors = t["dream.gate_errors"].double().numpy().copy()
-            self._update_gate()
-
-    def note_game(self, res: GameResult) -> None:
-        """After an awake game: keep its model error for ``phases.dream_gate``."""
-        if self.cfg.phases.dream_gate:
-            self.gate_errors = np.concatenate([self.gate_errors, res.model_xi_error[:, None]], 1)
-            self._update_gate()
-
-    def _update_gate(self) -> None:
-        """gate open ⇔ m_g < median(m_0..m_g), m_g the mean model_xi_error of games g-9..g."""
-        e = self.gate_errors
-        if e.shape[1] == 0:
-            self.gate_open = np.ones(self.B, bool)
-            return
-        c = np.cumsum(e, axis=1)
-        n = np.arange(1, e.shape[1] + 1)
-        lag = np.concatenate([np.zeros((self.B, GATE_GAMES)), c], 1)[:, : e.shape[1]]
-        means = (c - lag) / np.minimum(n, GATE_GAMES)
-        self.gate_open = means[:, -1] < np.median(means, axis=1)
-
-    def dream_mask(self) -> torch.Tensor | None:
-        """Where a dream may update the agent (``phases.dream_gate``), (B,) bool; None: all."""
-        if not self.cfg.phases.dream_gate:
-            return None
-        return torch.as_tensor(self.gate_open, device=self.device)
 
     def clip_range(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Where dreamed ξ is kept: the world's valid range, else the range observed awake."""
@@ -251,12 +194,45 @@ class System:
         return Transition(xi, a, self.tensor(nxt), self.tensor(r_np), live, learn, r_np, live_np)
 
 
-GATE_GAMES = 10
-"""``phases.dream_gate``: games in the model's recent awake error."""
-
-
 def _u(u: torch.Tensor | None, t: int) -> torch.Tensor | None:
     return None if u is None else u[t]
+
+
+# ----------------------------------------------------------------------------- carries
+
+
+class GameInputs(NamedTuple):
+    """What an awake game saw, for the dreams that replay it (branched dreams)."""
+
+    xi: torch.Tensor
+    """(S+1, B, D) ξ before each of the game's S steps and after the last."""
+    action: torch.Tensor
+    """(S, B) the actions applied."""
+    steps: np.ndarray
+    """(B,) the game's agent steps."""
+
+
+class Carry(NamedTuple):
+    """What an awake game (and each dream) hands to the dreams after it (SPEC §6a.2)."""
+
+    F: tuple[torch.Tensor, torch.Tensor] | None = None
+    """The traces (F_rec, F_out) a dream inherits (``phases.dream_reset_traces`` false)."""
+    inputs: GameInputs | None = None
+    """The game's inputs, kept where a variant asks for ``"inputs"``."""
+    states: tuple[list[list], torch.Tensor] | None = None
+    """Where a variant asks for ``"states"`` (issue 25): the worlds'
+    :meth:`~biodream.worlds.base.World.clone_state` before each agent step of the game (its n
+    agent steps x B) and the rewards of all its S steps (S, B)."""
+
+
+class Uniforms(NamedTuple):
+    """The uniforms of an imagined stretch: actions (n, B), agent and model spikes
+    (steps, B, N) or None, and ``t0`` the index of the stretch's first step in the spikes'."""
+
+    act: torch.Tensor
+    agent: torch.Tensor | None = None
+    model: torch.Tensor | None = None
+    t0: int = 0
 
 
 # ----------------------------------------------------------------------------- awake
@@ -277,6 +253,8 @@ class GameResult:
     """Real env steps taken by this game's dreams (``dream_init=real``), not interactions."""
     dream_sim_steps: np.ndarray | None = None
     """Emulator steps taken by this game's ceiling dreams (issue 25), not interactions."""
+    carry: Carry = field(default_factory=Carry)
+    """What the game hands to the dreams after it."""
 
 
 class _GameStats:
@@ -312,60 +290,126 @@ class _GameStats:
         )
 
 
+class _Planner:
+    """The plans of one awake game (paper §Planning): plan j from agent step 2 n_fut (j + 1)."""
+
+    def __init__(self, system: System, game: int, n_fut: int, rec: NullRecorder):
+        self.system, self.game, self.n_fut, self.every = system, game, n_fut, 2 * n_fut
+        n_plans = (system.cfg.phases.T - 1) // self.every if n_fut else 0
+        learn = n_plans and system.cfg.agent.learn_dream
+        self.ev = system.evidence(n_plans * n_fut) if learn else None
+        self.on = bool(n_plans) and (self.ev is not None or rec.active)
+        self.t: list[int] = []
+        self.xi: list[torch.Tensor] = []
+
+    def at(self, t: int, k: int, xi: torch.Tensor) -> None:
+        """Before step t (agent step k) of the game: plan from ξ if it is time."""
+        if self.on and k > 0 and k % self.every == 0:
+            self.t.append(t)
+            self.xi.append(
+                plan(self.system, xi, self.ev, self.game, k // self.every - 1, self.n_fut)
+            )
+
+    def record(self, rec: NullRecorder) -> None:
+        if self.t:
+            rec.set("plan.t", np.array(self.t))
+            rec.set("plan.xi", torch.stack(self.xi).cpu().numpy())
+
+
+class _Kept:
+    """What an awake game keeps for the dreams after it (:class:`Carry`): its inputs, and
+    with them the worlds' states before each agent step and the rewards."""
+
+    def __init__(self, wants: set[str]):
+        self.inputs = "inputs" in wants or "states" in wants
+        self.states = "states" in wants
+        self.xi: list[torch.Tensor] = []
+        self.a: list[torch.Tensor] = []
+        self.clones: list[list] = []
+        self.r: list[torch.Tensor] = []
+
+    def before(self, worlds: list[World], k: int) -> None:
+        if self.states and k >= 0:
+            self.clones.append([w.clone_state() for w in worlds])
+
+    def after(self, xi: torch.Tensor, tr: Transition) -> None:
+        if self.states:
+            self.r.append(tr.r)
+        if self.inputs:
+            self.xi.append(xi)
+            self.a.append(tr.action)
+
+    def carry(self, F, xi: torch.Tensor, steps: np.ndarray) -> Carry:
+        inputs = None
+        if self.inputs:
+            inputs = GameInputs(torch.stack([*self.xi, xi]), torch.stack(self.a), steps.copy())
+        states = (self.clones, torch.stack(self.r)) if self.states else None
+        return Carry(F, inputs, states)
+
+
 def awake(system: System, game: int, rec: NullRecorder | None = None) -> GameResult:
     """One real game: T_startup NOOP frames (model only), then up to T agent steps (SPEC §6).
 
     The model learns every step (unless frozen); the agent accumulates evidence with the real
     reward, plus planning evidence when ``n_fut > 0``, and is updated at the end of the game.
+    The result's ``carry`` holds what the dreams after the game need (:class:`Carry`).
     """
-    cfg, ph = system.cfg, system.cfg.phases
-    agent, model = system.agent, system.model
+    cfg, ph, hooks = system.cfg, system.cfg.phases, system.variants
     rec = NullRecorder() if rec is None else rec
-    agent_on = game >= cfg.agent.start_learn
-    learn_awake = agent_on and cfg.agent.learn_awake
-    n_fut = ph.n_fut if agent_on else 0
+    on = game >= cfg.agent.start_learn
+    learn_awake = on and cfg.agent.learn_awake
     # a dream that inherits F (SPEC §6a.2) needs the game's traces even without awake PG
-    carry = agent_on and cfg.agent.learn_dream and ph.n_dreams > 0 and not ph.dream_reset_traces
-    every = 2 * n_fut
-    n_plans = (ph.T - 1) // every if n_fut else 0
-    critic = cfg.agent.critic  # V learns from every real game, from game 0
-    replay = ph.replay_updates if agent_on else 0  # the equal-update control (issue 15 b)
-    ev = system.evidence(ph.T) if learn_awake or carry or critic or replay else None
-    plan_ev = system.evidence(n_plans * n_fut) if n_plans and cfg.agent.learn_dream else None
-    planning = n_plans and (plan_ev is not None or rec.active)
+    inherit = on and cfg.agent.learn_dream and ph.n_dreams > 0 and not ph.dream_reset_traces
+    wants = learn_awake or inherit or hooks.wants_evidence(on)
+    ev = system.evidence(ph.T) if wants else None
+    planner = _Planner(system, game, ph.n_fut if on else 0, rec)
+    kept = _Kept(hooks.keeps(on))
+    xi, stats = _play(system, game, ev, planner, kept, rec)
+    result = stats.result()
+    F = ev.traces() if ev is not None and inherit else None
+    result.carry = kept.carry(F, xi, result.steps)
+    sources = [e for e in (ev if learn_awake else None, planner.ev) if e is not None]
+    if sources:
+        system.agent.update(*_sum_evidence(sources))
+    elif cfg.agent.update_every_episode and game >= 1:  # SPEC §6b.1: G = 0, still a step
+        system.agent.update_on_nothing()
+    hooks.after_game(system, ev, result, on)
+    rec.frame(system.worlds[0])
+    rec.final(system, xi)
+    planner.record(rec)
+    rec.weights(system, suffix=".end")
+    return result
+
+
+def _play(
+    system: System,
+    game: int,
+    ev: PolicyEvidence | None,
+    planner: _Planner,
+    kept: _Kept,
+    rec: NullRecorder,
+) -> tuple[torch.Tensor, _GameStats]:
+    """The steps of awake game ``game``; returns the last ξ and the game's sums."""
+    ph, agent, model = system.cfg.phases, system.agent, system.model
     u_act = system.tensor(system.streams.uniform((ph.T,), game, AWAKE, ACTION)).T.contiguous()
     steps = ph.T_startup + ph.T
     u_as, u_ms = system.spike_uniforms(steps, game, AWAKE)
-
     xi = system.reset_worlds()
     agent.reset()
     model.reset()
     alive = np.ones(system.B, bool)
     noop = torch.zeros(system.B, dtype=torch.long, device=system.device)
     stats = _GameStats(system)
-    plan_t, plan_xi = [], []
-    keep = ph.dream_branch > 0 and agent_on  # the inputs that branched dreams replay
-    seen_xi, seen_a = [], []
-    clone = keep and (ph.branch_dynamics == "emulator" or ph.branch_reward == "emulator")
-    seen_states, seen_r = [], []  # issue 25: where ceiling dreams branch from
     rec.weights(system)
-
     for t in range(steps):
         k = t - ph.T_startup  # the agent acts from k = 0
-        if planning and k > 0 and k % every == 0:
-            plan_t.append(t)
-            plan_xi.append(plan(system, xi, plan_ev, game, k // every - 1, n_fut))
+        planner.at(t, k, xi)
         rec.frame(system.worlds[0])
         xi_in = system.xi_in(xi)
         a, pi = agent.act(xi_in, u_act[k], _u(u_as, t)) if k >= 0 else (noop, None)
-        if clone and k >= 0:
-            seen_states.append([w.clone_state() for w in system.worlds])
+        kept.before(system.worlds, k)
         tr = system.step_worlds(xi, a, alive, acting=k >= 0)
-        if clone:
-            seen_r.append(tr.r)
-        if keep:
-            seen_xi.append(xi)
-            seen_a.append(tr.action)
+        kept.after(xi, tr)
         m = model.observe(tr, xi_in, system.delta_clip, _u(u_ms, t))
         if ev is not None and pi is not None:  # the agent acted
             agent.accumulate(ev, tr.action, pi, tr.r * tr.live)
@@ -374,32 +418,7 @@ def awake(system: System, game: int, rec: NullRecorder | None = None) -> GameRes
         xi = tr.xi_next
         if not alive.any():
             break
-
-    system.F_carry = ev.traces() if ev is not None and carry else None
-    result = stats.result()
-    if keep:
-        seen_xi.append(xi)
-        system.game_inputs = (torch.stack(seen_xi), torch.stack(seen_a), result.steps.copy())
-    system.game_states = (seen_states, torch.stack(seen_r)) if clone else None
-    sources = [e for e in (ev if learn_awake else None, plan_ev) if e is not None]
-    if sources:
-        agent.update(*_sum_evidence(sources))
-    elif cfg.agent.update_every_episode and game >= 1:  # SPEC §6b.1: G = 0, still a step
-        agent.update_on_nothing()
-    if replay and ev is not None:
-        G = ev.total()
-        for _ in range(replay):  # the real game's evidence again, as a dream's update would be
-            agent.update(*G, dream=True)
-    if critic and ev is not None:
-        agent.learn_value(ev)
-    rec.frame(system.worlds[0])
-    rec.final(system, xi)
-    if plan_t:
-        rec.set("plan.t", np.array(plan_t))
-        rec.set("plan.xi", torch.stack(plan_xi).cpu().numpy())
-    rec.weights(system, suffix=".end")
-    system.note_game(result)
-    return result
+    return xi, stats
 
 
 def _sum_evidence(sources: list[PolicyEvidence]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -414,59 +433,57 @@ def _sum_evidence(sources: list[PolicyEvidence]) -> tuple[torch.Tensor, torch.Te
 # ----------------------------------------------------------------------------- imagination
 
 
-def imagine(
-    system: System,
-    xi: torch.Tensor,
-    n: int,
-    ev: PolicyEvidence | None,
-    u_act,
-    u_as=None,
-    u_ms=None,
-    rec: NullRecorder | None = None,
-    t0: int = 0,
-    clip: bool = True,
-    reset_e: bool = False,
-    stop: bool = False,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """n steps in the model's world: the agent acts on ξ, ξ ← clip(ξ + Δξ̂) (or ξ + Δξ̂
-    without ``clip``), evidence with r̂; ``reset_e``: e ← 0 in both networks before each step.
-    With ``phases.dream_baseline`` the evidence gets r̂ - b (:func:`reward_baseline`).
-    ``stop``: from the step where a realization's ball, having been in play, is out of play,
-    its steps add no evidence and no r̂ to Σ r̂ (``phases.dream_stop_out_of_play``).
+class ModelWorld:
+    """The paper's imagined world: ξ ← clip(ξ + Δξ̂) (or ξ + Δξ̂ without ``clip``), reward r̂.
 
-    Shared by dreams and planning. Returns the trajectory (B, n+1, D) and Σ r̂ (B,).
-    """
+    A dream source (:func:`imagine`'s ``source``): ``step`` gives the next ξ and the reward
+    a step credits, ``counters`` the rules of which steps count that the source adds."""
+
+    def __init__(self, system: System, clip: bool = True):
+        self.lo, self.hi = system.clip_range()
+        self.clip = clip
+
+    def counters(self) -> list:
+        return []
+
+    def step(self, xi, a, dxi_hat, r_hat) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.clip:
+            return torch.minimum(torch.maximum(xi + dxi_hat, self.lo), self.hi), r_hat
+        return xi + dxi_hat, r_hat
+
+
+def _reset_e(system: System) -> None:
+    """e ← 0 in both networks (``phases.dream_reset_eligibility``, SPEC §6a.3)."""
+    for mod in (system.agent, system.model):
+        mod.state = mod.state._replace(e=torch.zeros_like(mod.state.e))
+
+
+def imagine(system, xi, n, ev, u: Uniforms, rec=None, dreaming=False, source=None):
+    """n steps in the model's world (shared by dreams and planning): the agent acts on ξ, the
+    source moves ξ and gives the reward r (default :class:`ModelWorld`), evidence with the
+    credited r (hook ``credit``). ``dreaming``: the dream options (clip, e reset) and the
+    variants' rules of which steps count apply. Returns the trajectory (B, n+1, D) and Σ r."""
     rec = NullRecorder() if rec is None else rec
-    ph = system.cfg.phases
-    lo, hi = system.clip_range()
-    traj = [xi]
+    ph, agent, hooks = system.cfg.phases, system.agent, system.variants
+    src = ModelWorld(system, ph.dream_clip or not dreaming) if source is None else source
+    rules = (hooks.counters(system) if dreaming else []) + src.counters()
+    live = torch.ones(system.B, dtype=torch.bool, device=system.device) if rules else None
     ret = torch.zeros(system.B, dtype=system.dtype, device=system.device)
-    live = seen = None
-    if stop and system.in_play is not None:
-        live = torch.ones(system.B, dtype=torch.bool, device=system.device)
-        seen = torch.zeros_like(live)
+    traj = [xi]
     for k in range(n):
-        if live is not None and seen is not None:
-            in_play = system.in_play(xi)
-            seen = seen | in_play
-            live = live & (in_play | ~seen)
-        if reset_e:
-            for mod in (system.agent, system.model):
-                mod.state = mod.state._replace(e=torch.zeros_like(mod.state.e))
+        for rule in rules:
+            live = rule(xi, live)
+        if dreaming and ph.dream_reset_eligibility:
+            _reset_e(system)
         xi_in = system.xi_in(xi)
-        a, pi = system.agent.act(xi_in, u_act[k], _u(u_as, t0 + k))
-        dxi_hat, r_hat = system.model.predict(a, xi_in, _u(u_ms, t0 + k))
-        r_live = r_hat if live is None else torch.where(live, r_hat, torch.zeros_like(r_hat))
+        a, pi = agent.act(xi_in, u.act[k], _u(u.agent, u.t0 + k))
+        dxi_hat, r_hat = system.model.predict(a, xi_in, _u(u.model, u.t0 + k))
+        xi_next, r = src.step(xi, a, dxi_hat, r_hat)
+        r_live = r if live is None else torch.where(live, r, torch.zeros_like(r))
         if ev is not None:
-            r_ev = r_live
-            if ph.dream_baseline is not None:
-                r_ev, system.r_base, system.r_var = reward_baseline(
-                    r_hat, system.r_base, system.r_var, ph.dream_baseline,
-                    ph.dream_baseline_scale, live,
-                )  # fmt: skip
-            system.agent.accumulate(ev, a, pi, r_ev, live)
-        rec.step(system, xi, a, r_hat, pi, dxi_hat, r_hat, True)
-        xi = torch.minimum(torch.maximum(xi + dxi_hat, lo), hi) if clip else xi + dxi_hat
+            agent.accumulate(ev, a, pi, hooks.credit(r, r_live, live), live)
+        rec.step(system, xi, a, r, pi, dxi_hat, r_hat, True)
+        xi = xi_next
         ret += r_live
         traj.append(xi)
     return torch.stack(traj, dim=1), ret
@@ -482,7 +499,7 @@ def plan(
     u_as, u_ms = system.spike_uniforms(n_fut, game, PLAN, j)
     if ev is not None:
         ev.begin()
-    traj, _ = imagine(system, xi, n_fut, ev, u_act, u_as, u_ms)
+    traj, _ = imagine(system, xi, n_fut, ev, Uniforms(u_act, u_as, u_ms))
     system.agent.restore(saved[0])
     system.model.restore(saved[1])
     return traj
@@ -538,19 +555,33 @@ def _imagined_start(
     return xi0
 
 
+class Dreamt(NamedTuple):
+    """What a dream gives back: Σ r̂ (B,), the real env steps its start took (B,), and the
+    traces F the next dream inherits (the carry's, unless this dream inherited them)."""
+
+    ret: np.ndarray
+    env_steps: np.ndarray
+    F: tuple[torch.Tensor, torch.Tensor] | None
+
+
 def dream(
-    system: System, game: int, k: int, rec: NullRecorder | None = None, learning: bool = True
-) -> tuple[np.ndarray, np.ndarray]:
+    system: System,
+    game: int,
+    k: int,
+    rec: NullRecorder | None = None,
+    learning: bool = True,
+    carry: Carry | None = None,
+) -> Dreamt:
     """Dream k after game ``game``: a start (``phases.dream_init``) with T_warmup warm-up steps
     without learning, then T_dream imagined steps; update the agent at the end (SPEC §6, §6a).
     ``learning`` false (a game before start_learn): no evidence, and the update on G = 0 that
-    ``agent.update_every_episode`` asks for (SPEC §6b.1).
-    Returns the dream's Σ r̂ (B,) and the real env steps its start took (B,)."""
+    ``agent.update_every_episode`` asks for (SPEC §6b.1). ``carry``: what the game (or the
+    dream before) handed on, the traces F a dream inherits (``phases.dream_reset_traces``
+    false; None: F from 0)."""
     cfg, ph = system.cfg, system.cfg.phases
-    agent, model = system.agent, system.model
     rec = NullRecorder() if rec is None else rec
-    agent.reset()
-    model.reset()
+    system.agent.reset()
+    system.model.reset()
     steps = ph.T_warmup + ph.T_dream
     u_as, u_ms = system.spike_uniforms(steps, game, DREAM, k)
     u_act = system.tensor(
@@ -563,130 +594,29 @@ def dream(
         xi0, env_steps = _imagined_start(system, game, k, u_as, u_ms, rec), np.zeros(system.B)
     ev = system.evidence(ph.T_dream) if cfg.agent.learn_dream and learning else None
     inherit = ev is not None and not ph.dream_reset_traces
-    if ev is not None and inherit and system.F_carry is not None:
-        ev.carry_in(*system.F_carry)
-    traj, ret = imagine(
-        system,
-        xi0,
-        ph.T_dream,
-        ev,
-        u_act,
-        u_as,
-        u_ms,
-        rec,
-        t0=ph.T_warmup,
-        clip=ph.dream_clip,
-        reset_e=ph.dream_reset_eligibility,
-        stop=ph.dream_stop_out_of_play,
-    )
-    if ev is not None:
-        mask = system.dream_mask()
-        if inherit:
-            F = ev.traces()
-            if mask is not None and system.F_carry is not None:  # gated off: F stays
-                m, F0 = mask.view(-1, 1, 1), system.F_carry
-                F = (torch.where(m, F[0], F0[0]), torch.where(m, F[1], F0[1]))
-            system.F_carry = F
-        agent.update(*ev.total(), mask=mask, dream=True)
-    elif cfg.agent.update_every_episode:
-        agent.update_on_nothing(mask=system.dream_mask(), dream=True)
+    F0 = None if carry is None else carry.F
+    if ev is not None and inherit and F0 is not None:
+        ev.carry_in(*F0)
+    u = Uniforms(u_act, u_as, u_ms, ph.T_warmup)
+    traj, ret = imagine(system, xi0, ph.T_dream, ev, u, rec, dreaming=True)
+    F = F0 if ev is None else _dream_update(system, ev, F0)
+    if ev is None and cfg.agent.update_every_episode:
+        system.agent.update_on_nothing(mask=system.variants.dream_mask(), dream=True)
     rec.final(system, traj[:, -1])
     rec.weights(system, suffix=".end")
-    return ret.cpu().numpy(), env_steps
+    return Dreamt(ret.cpu().numpy(), env_steps, F)
 
 
-def _shifted(u: torch.Tensor | None, shift: torch.Tensor) -> torch.Tensor | None:
-    """Per-step uniforms (S, B, N) delayed by ``shift`` (B,) steps per realization: row i of
-    realization b is its own step i - shift_b (clamped at 0), so its draws do not depend on
-    the other realizations' delays."""
-    if u is None:
-        return None
-    i = torch.arange(u.shape[0], device=u.device).unsqueeze(1)
-    idx = (i - shift.to(u.device).unsqueeze(0)).clamp_(min=0)
-    return u.gather(0, idx.unsqueeze(-1).expand(-1, -1, u.shape[-1]))
-
-
-def _masked(mod, old, live: torch.Tensor) -> None:
-    """Keep ``old`` (a LIFState) where ``live`` (B,) is False: that realization did not step."""
-    m = live.view(-1, 1)
-    mod.state = type(old)(*(torch.where(m, n, o) for n, o in zip(mod.state, old, strict=True)))
-
-
-class BranchStart(NamedTuple):
-    """Where a branched dream starts, after its warm-up (:func:`branch_start`)."""
-
-    xi: torch.Tensor
-    """(B, D) the real ξ of agent step j, the dream's first state."""
-    j: np.ndarray
-    """(B,) the agent step of each realization's branch point."""
-    L: torch.Tensor
-    """(B,) the real steps replayed (T_startup + j, clamped to the game)."""
-    t0: int
-    """Steps of the warm-up (max L): the index of the dream's first step in the uniforms."""
-    u_act: torch.Tensor
-    u_as: torch.Tensor | None
-    u_ms: torch.Tensor | None
-
-
-def branch_start(system: System, game: int, k: int) -> BranchStart:
-    """The start of branched dream k after game ``game``: per realization, a start j ~
-    U{0..n-1} over the game's n agent steps (keyed stream); both networks (reset) replay the
-    game's real inputs before it without learning: the model steps on (a_t, ξ_t) for the
-    T_startup + j real steps, the agent on ξ_t for its j steps. Realizations start their
-    replay late by the difference of lengths, so that all branch points align."""
-    ph = system.cfg.phases
-    agent, model = system.agent, system.model
-    if system.game_inputs is None:
-        raise RuntimeError("branch: the game's inputs were not kept (phases.dream_branch = 0?)")
-    xs, acts, n_agent = system.game_inputs
-    rows = torch.arange(system.B, device=system.device)
-    u = system.streams.uniform((), game, BRANCH, k, XI0)
-    j = np.minimum((u * n_agent).astype(np.int64), np.maximum(n_agent - 1, 0).astype(np.int64))
-    L = torch.as_tensor(ph.T_startup + j, device=system.device)  # real steps replayed
-    L = L.clamp(max=xs.shape[0] - 1)
-    n = int(L.max())
-    shift = n - L  # realization b idles for the first shift_b steps
-    steps = n + ph.T_branch
-    u_as, u_ms = (_shifted(x, shift) for x in system.spike_uniforms(steps, game, BRANCH, k))
-    u_act = system.tensor(
-        system.streams.uniform((ph.T_branch,), game, BRANCH, k, ACTION)
-    ).T.contiguous()
-    agent.reset()
-    model.reset()
-    for i in range(n):
-        t = i - shift  # each realization's own real step
-        idx = t.clamp(min=0)
-        xi_in = system.xi_in(xs[idx, rows])
-        old = agent.state
-        agent.step(xi_in, _u(u_as, i))
-        _masked(agent, old, t >= ph.T_startup)  # the agent did not step in the start-up
-        old = model.state
-        model.predict(acts[idx, rows], xi_in, _u(u_ms, i))
-        _masked(model, old, t >= 0)
-    return BranchStart(xs[L, rows], j, L, n, u_act, u_as, u_ms)
-
-
-def branch(system: System, game: int, k: int) -> np.ndarray:
-    """Branched dream k after game ``game`` (``phases.dream_branch``, issue 15; MBPO-like):
-    the start of :func:`branch_start`, then T_branch imagined steps from the real ξ of agent
-    step j (as a dream: e reset, clip and stop as the dream options say), F from 0, and an
-    agent update. Returns Σ r̂ (B,)."""
-    cfg, ph = system.cfg, system.cfg.phases
-    st = branch_start(system, game, k)
-    ev = system.evidence(ph.T_branch) if cfg.agent.learn_dream else None
-    _, ret = imagine(
-        system,
-        st.xi,
-        ph.T_branch,
-        ev,
-        st.u_act,
-        st.u_as,
-        st.u_ms,
-        t0=st.t0,
-        clip=ph.dream_clip,
-        reset_e=ph.dream_reset_eligibility,
-        stop=ph.dream_stop_out_of_play,
-    )
-    if ev is not None:
-        system.agent.update(*ev.total(), mask=system.dream_mask(), dream=True)
-    return ret.cpu().numpy()
+def _dream_update(system: System, ev: PolicyEvidence, F0):
+    """A dream's agent update where the hook ``dream_mask`` lets it; returns the traces F the
+    next dream inherits: the dream's where it inherited ``F0`` (``F0`` kept where the update
+    is masked off), else ``F0``."""
+    mask = system.variants.dream_mask()
+    F = F0
+    if not system.cfg.phases.dream_reset_traces:
+        F = ev.traces()
+        if mask is not None and F0 is not None:  # gated off: F stays
+            m = mask.view(-1, 1, 1)
+            F = (torch.where(m, F[0], F0[0]), torch.where(m, F[1], F0[1]))
+    system.agent.update(*ev.total(), mask=mask, dream=True)
+    return F

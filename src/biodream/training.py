@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import ceiling
+from . import variants
 from .config import Config
 from .networks import STATE_TENSORS
-from .phases import GameResult, Streams, System, awake, branch, dream
+from .phases import GameResult, Streams, System, awake, dream
 from .provenance import provenance
 from .recording import Recorder
 from .runs import (
@@ -56,7 +56,7 @@ def build_system(cfg: Config) -> System:
         for b in range(cfg.realizations)
     ]
     try:
-        return System.build(cfg, worlds[0].spec, worlds)
+        system = System.build(cfg, worlds[0].spec, worlds)
     except (MemoryError, RuntimeError) as err:
         if not isinstance(err, MemoryError) and "alloc" not in str(err).lower():
             raise
@@ -64,6 +64,8 @@ def build_system(cfg: Config) -> System:
         raise RunError(
             f"cannot allocate the networks ({msg}); lower agent.N/model.N or -B"
         ) from None
+    system.variants = variants.build(system)
+    return system
 
 
 PIXELS = 210 * 160
@@ -147,7 +149,7 @@ def save_checkpoint(run: RunDir, system: System, games_done: int) -> None:
             t[f"{mod_name}.{k}"] = v
     t["xi_min"], t["xi_max"], t["xi_start"] = system.xi_min, system.xi_max, system.xi_start
     t["interactions"] = torch.as_tensor(system.interactions)
-    t.update(system.extra_tensors())  # issue-15 options' state (none when they are off)
+    t.update(system.variants.tensors())  # the variants' state (none when they are off)
     exact = system.exact_world  # False once a world restarted from its seed
     for b, w in enumerate(system.worlds):
         try:
@@ -221,7 +223,7 @@ def load_checkpoint(run: RunDir, system: System, trust_pickle: bool = False) -> 
         for name in ("xi_min", "xi_max", "xi_start"):
             copy_exact(getattr(system, name), t[name], name)
         system.interactions = t["interactions"].numpy().astype(np.int64).copy()
-        system.load_extra_tensors(t)
+        system.variants.load_tensors(t)
         system.exact_world = meta.get("exact_world") == "True"
         for b, w in enumerate(system.worlds):
             if f"world.{b}" in t:
@@ -292,32 +294,33 @@ def _check_finite(system: System, game: int) -> None:
 
 
 def play_game(system: System, game: int, run: RunDir | None = None):
-    """One awake game and its dreams; records the game (and its first dream) if asked."""
-    cfg = system.cfg
+    """One awake game and its dreams (each handing the next the carry, :class:`Carry`), then
+    the variants' dreams (hook ``dream_more``); records the game (and its first dream) if
+    asked. Returns the game's result and the Σ r of its dreams (None: no dream)."""
+    cfg, ph = system.cfg, system.cfg.phases
     records = run.records if run is not None and game in cfg.record else None
+    root = run.path if run is not None else None
     rec = Recorder() if records is not None else None
     res = awake(system, game, rec)
     if rec is not None and records is not None:
-        rec.save(records / f"game_{game}.npz", run.path if run is not None else None)
-    dream_ret = None
-    ph = cfg.phases
+        rec.save(records / f"game_{game}.npz", root)
     learning = game >= cfg.agent.start_learn
     early = ph.n_dreams and cfg.agent.update_every_episode  # dreams from game 0 (SPEC §6b.1)
-    if (ph.n_dreams or ph.dream_branch) and (learning or early):
-        dream_ret = np.zeros(cfg.realizations)
-        res.dream_env_steps = np.zeros(cfg.realizations, np.int64)
-        for k in range(cfg.phases.n_dreams):
-            drec = Recorder() if records is not None and k == 0 else None
-            ret, env_steps = dream(system, game, k, drec, learning=learning)
-            dream_ret += ret
-            res.dream_env_steps += env_steps.astype(np.int64)
-            if drec is not None and records is not None:
-                drec.save(records / f"dream_{game}.npz", run.path if run is not None else None)
-        for k in range(ph.dream_branch if learning else 0):  # short dreams from real states
-            if ceiling.uses_emulator(cfg):  # issue 25: the emulator's dynamics or reward
-                dream_ret += ceiling.branch(system, game, k, res)
-            else:
-                dream_ret += branch(system, game, k)
+    if not ((ph.n_dreams or system.variants.more_dreams) and (learning or early)):
+        return res, None
+    dream_ret = np.zeros(cfg.realizations)
+    res.dream_env_steps = np.zeros(cfg.realizations, np.int64)
+    carry = res.carry
+    for k in range(ph.n_dreams):
+        drec = Recorder() if records is not None and k == 0 else None
+        d = dream(system, game, k, drec, learning=learning, carry=carry)
+        carry = carry._replace(F=d.F)
+        dream_ret += d.ret
+        res.dream_env_steps += d.env_steps.astype(np.int64)
+        if drec is not None and records is not None:
+            drec.save(records / f"dream_{game}.npz", root)
+    if learning:  # e.g. short dreams from real states (phases.dream_branch)
+        system.variants.dream_more(system, game, carry, res, dream_ret)
     return res, dream_ret
 
 

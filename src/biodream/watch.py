@@ -152,8 +152,8 @@ def record_watch(run_dir: Path, out: Path, root: Path, realization: int = 0) -> 
     system, _ = trained_system(run_dir, one, realization - lo)
     game = cfg.games
     real, imagined = Recorder(), Recorder()
-    awake(system, game, real)
-    dream(system, game, 0, imagined)
+    carry = awake(system, game, real).carry
+    dream(system, game, 0, imagined, carry=carry)
     ensure_dir(out / "records", root)
     real.save(out / "records" / f"game_{game}.npz", root)
     imagined.save(out / "records" / f"dream_{game}.npz", root)
@@ -187,8 +187,8 @@ def watch_dream(
     one = watch_config(cfg, realization)
     system, source = trained_system(run_dir, one, b)
     real, imagined = Recorder(), Recorder()
-    awake(system, cfg.games, real)
-    dream(system, cfg.games, 0, imagined)
+    carry = awake(system, cfg.games, real).carry
+    dream(system, cfg.games, 0, imagined, carry=carry)
     world = system.worlds[0]
     rd = {k: np.stack(v) for k, v in real.steps.items()}
     dd = {k: np.stack(v) for k, v in imagined.steps.items()}

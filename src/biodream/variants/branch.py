@@ -1,0 +1,147 @@
+"""``phases.dream_branch``: short dreams branched from real states after each game (issue 15;
+MBPO-like). Each starts at an agent step j drawn uniformly among the game's; both networks
+replay the game's real inputs before it without learning (:func:`branch_start`), then
+T_branch imagined steps (as a dream: e reset, clip and the variants' step rules as the dream
+options say), F from 0, and an agent update (:func:`branch`). What moves ξ and gives the
+reward is the model's unless a variant's ``source`` hook says otherwise (the ceiling)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from ..hooks import Variant
+from ..phases import ACTION, BRANCH, XI0, Carry, System, Uniforms, _u, imagine
+from ..recording import NullRecorder
+
+
+def _shifted(u: torch.Tensor | None, shift: torch.Tensor) -> torch.Tensor | None:
+    """Per-step uniforms (S, B, N) delayed by ``shift`` (B,) steps per realization: row i of
+    realization b is its own step i - shift_b (clamped at 0), so its draws do not depend on
+    the other realizations' delays."""
+    if u is None:
+        return None
+    i = torch.arange(u.shape[0], device=u.device).unsqueeze(1)
+    idx = (i - shift.to(u.device).unsqueeze(0)).clamp_(min=0)
+    return u.gather(0, idx.unsqueeze(-1).expand(-1, -1, u.shape[-1]))
+
+
+def _masked(mod, old, live: torch.Tensor) -> None:
+    """Keep ``old`` (a LIFState) where ``live`` (B,) is False: that realization did not step."""
+    m = live.view(-1, 1)
+    mod.state = type(old)(*(torch.where(m, n, o) for n, o in zip(mod.state, old, strict=True)))
+
+
+class BranchStart(NamedTuple):
+    """Where a branched dream starts, after its warm-up (:func:`branch_start`)."""
+
+    xi: torch.Tensor
+    """(B, D) the real ξ of agent step j, the dream's first state."""
+    j: np.ndarray
+    """(B,) the agent step of each realization's branch point."""
+    L: torch.Tensor
+    """(B,) the real steps replayed (T_startup + j, clamped to the game)."""
+    u: Uniforms
+    """The dream's uniforms; ``u.t0`` = max L, the steps of the warm-up."""
+
+
+def branch_start(system: System, game: int, k: int, carry: Carry) -> BranchStart:
+    """The start of branched dream k after game ``game``: per realization, a start j ~
+    U{0..n-1} over the game's n agent steps (keyed stream); both networks (reset) replay the
+    game's real inputs (``carry.inputs``) before it without learning: the model steps on
+    (a_t, ξ_t) for the T_startup + j real steps, the agent on ξ_t for its j steps.
+    Realizations start their replay late by the difference of lengths, so that all branch
+    points align."""
+    ph = system.cfg.phases
+    agent, model = system.agent, system.model
+    if carry.inputs is None:
+        raise RuntimeError("branch: the game's inputs were not kept (phases.dream_branch = 0?)")
+    xs, acts, n_agent = carry.inputs
+    rows = torch.arange(system.B, device=system.device)
+    u = system.streams.uniform((), game, BRANCH, k, XI0)
+    j = np.minimum((u * n_agent).astype(np.int64), np.maximum(n_agent - 1, 0).astype(np.int64))
+    L = torch.as_tensor(ph.T_startup + j, device=system.device)  # real steps replayed
+    L = L.clamp(max=xs.shape[0] - 1)
+    n = int(L.max())
+    shift = n - L  # realization b idles for the first shift_b steps
+    steps = n + ph.T_branch
+    u_as, u_ms = (_shifted(x, shift) for x in system.spike_uniforms(steps, game, BRANCH, k))
+    u_act = system.tensor(
+        system.streams.uniform((ph.T_branch,), game, BRANCH, k, ACTION)
+    ).T.contiguous()
+    agent.reset()
+    model.reset()
+    for i in range(n):
+        t = i - shift  # each realization's own real step
+        idx = t.clamp(min=0)
+        xi_in = system.xi_in(xs[idx, rows])
+        old = agent.state
+        agent.step(xi_in, _u(u_as, i))
+        _masked(agent, old, t >= ph.T_startup)  # the agent did not step in the start-up
+        old = model.state
+        model.predict(acts[idx, rows], xi_in, _u(u_ms, i))
+        _masked(model, old, t >= 0)
+    return BranchStart(xs[L, rows], j, L, Uniforms(u_act, u_as, u_ms, n))
+
+
+class _Trace(NullRecorder):
+    """Per step of a branched dream, into ``trace`` (lists of (B, ...) numpy arrays): ``xi``
+    the ξ the agent read, ``action``, ``r_hat``, ``dxi_hat``, ``credit`` (the reward
+    credited)."""
+
+    def __init__(self, trace: dict):
+        self.trace = trace
+
+    def step(self, system, xi, action, reward, pi, dxi_hat, r_hat, agent_stepped: bool) -> None:
+        for key, v in (("xi", xi), ("action", action), ("r_hat", r_hat),
+                       ("dxi_hat", dxi_hat), ("credit", reward)):  # fmt: skip
+            self.trace.setdefault(key, []).append(v.detach().cpu().numpy().copy())
+
+
+def branch(
+    system: System, game: int, k: int, carry: Carry, result=None, trace: dict | None = None
+) -> np.ndarray:
+    """Branched dream k after game ``game`` (module docstring). A source that steps the
+    emulator adds its steps to ``result.dream_sim_steps`` (a
+    :class:`biodream.phases.GameResult`) when given. ``trace``, if a dict, receives the
+    dream's steps (:class:`_Trace`, and the source's own entries) and ``start`` (the agent
+    step j of each realization). Returns the credited Σ r (B,)."""
+    cfg, ph = system.cfg, system.cfg.phases
+    st = branch_start(system, game, k, carry)
+    ev = system.evidence(ph.T_branch) if cfg.agent.learn_dream else None
+    src = system.variants.source(system, st, carry)
+    rec = None if trace is None else _Trace(trace)
+    try:
+        if src is not None:
+            src.trace = trace
+        _, ret = imagine(system, st.xi, ph.T_branch, ev, st.u, rec, dreaming=True, source=src)
+    finally:
+        if src is not None:
+            src.close(result)
+    if trace is not None:
+        trace["start"] = st.j
+    if ev is not None:
+        system.agent.update(*ev.total(), mask=system.variants.dream_mask(), dream=True)
+    return ret.cpu().numpy()
+
+
+class Branch(Variant):
+    name = "branch"
+    more_dreams = True
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def keeps(self, on: bool) -> set[str]:
+        return {"inputs"} if on else set()
+
+    def dream_more(self, system, game, carry, result, ret) -> None:
+        for k in range(self.n):
+            ret += branch(system, game, k, carry, result)
+
+
+def make(system) -> Branch | None:
+    n = system.cfg.phases.dream_branch
+    return Branch(n) if n else None
