@@ -14,6 +14,7 @@ from biodream import counterfactual as cf
 from biodream.cli import main
 from biodream.config import resolve
 from biodream.diagnose import _config
+from biodream.networks import UpdateCapture
 from biodream.phases import awake
 from biodream.training import train
 from biodream.watch import trained_system
@@ -57,7 +58,7 @@ def test_the_instrument_on_a_tiny_run(run, tmp_path):
                           dtype="float64"), n_fut=0, n_dreams=0, dream_branch=1,
                   branch_dynamics="emulator", branch_reward="model")  # fmt: skip
     system, _ = trained_system(run, cfg)
-    system.agent.capture = []
+    UpdateCapture(system.agent)
     carry = awake(system, 2 + cf.GAME_OFFSET).carry
     states, _ = carry.states
     xs = carry.inputs.xi

@@ -40,6 +40,7 @@ import numpy as np
 import torch
 
 from .diagnose import _config
+from .networks import UpdateCapture
 from .phases import ACTION, Carry, System, _u, awake
 from .runs import RunError, read_config
 from .watch import trained_system
@@ -73,7 +74,7 @@ def counterfactual(
         branch_reward="model",
     )  # fmt: skip
     system, _ = trained_system(run_dir, base)
-    system.agent.capture = []  # the games' updates are collected, never applied
+    UpdateCapture(system.agent)  # the games' updates are collected, never applied
     H = 1 + max(ks)
     from tqdm import tqdm
 

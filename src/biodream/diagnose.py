@@ -35,6 +35,7 @@ import numpy as np
 import torch
 
 from .config import Config
+from .networks import UpdateCapture
 from .phases import System, awake, dream
 from .recording import NullRecorder
 from .runs import RunError, read_config
@@ -238,6 +239,36 @@ def diagnose(
     """Run the three instruments on ``run_dir``; returns the files written."""
     run_dir = Path(run_dir)
     cfg = read_config(run_dir)
+    _check(cfg, games, horizon, plans)
+    # the games keep their traces F for the dreams that carry them (the game is untouched)
+    base = _config(cfg, n_fut=0, n_dreams=1, dream_reset_traces=False)
+    system, source = trained_system(run_dir, base)
+    capture = UpdateCapture(system.agent)
+    bar = _bar(games + len(plans) * (games // 2), progress)
+    got = _games(system, capture, cfg, games, horizon, branch_every, bar)
+    G_plan = {n_fut: _plans(system, capture, cfg, n_fut, games, bar) for n_fut in plans}
+    bar.close()
+    root = Path(out) if out else run_dir
+    out = ensure_dir(Path(out) if out else run_dir / "diagnose", root)
+    rng = np.random.default_rng(0)
+    paths = [
+        _write_horizon(out, cfg, system, np.concatenate(got.errs), np.concatenate(got.bases)),
+        _write_dreams(
+            out,
+            got.dream_stats,
+            np.stack(got.real_reward),
+            np.concatenate(got.r_hat_sum),
+            np.concatenate(got.r_real_sum),
+            horizon,
+        ),
+        _write_alignment(out, got.G_real, got.G_dream, G_plan, n_boot, rng),
+    ]
+    paths.append(_figure(out, cfg, source))
+    return paths
+
+
+def _check(cfg: Config, games: int, horizon: int, plans: tuple[int, ...]) -> None:
+    """Refuse what the instruments cannot measure (one line naming the option)."""
     if games < 2:
         raise RunError("diagnose: --games must be at least 2 (correlations, split halves)")
     if horizon < 1 or horizon > cfg.phases.T:
@@ -248,84 +279,84 @@ def diagnose(
                 f"diagnose: a game of T={cfg.phases.T} steps holds no plan of n_fut={n} "
                 "(it plans every 2 n_fut steps); choose smaller --plans"
             )
-    # the games keep their traces F for the dreams that carry them (the game is untouched)
-    base = _config(cfg, n_fut=0, n_dreams=1, dream_reset_traces=False)
-    system, source = trained_system(run_dir, base)
-    system.agent.capture = []
-    clip = cfg.phases.dream_clip
-    in_play = IN_PLAY.get(cfg.world)
-    half = games // 2
-    bar = _bar(games + len(plans) * half, progress)
 
-    G_real: list[tuple[torch.Tensor, torch.Tensor]] = []
+
+class _Gathered:
+    """What the real games and their dreams of :func:`diagnose` give, per game."""
+
+    def __init__(self, forms: dict[str, dict]):
+        self.G_real: list[tuple[torch.Tensor, torch.Tensor]] = []
+        self.G_dream: dict[str, list[tuple[torch.Tensor, torch.Tensor]]] = {f: [] for f in forms}
+        self.real_reward: list[np.ndarray] = []
+        self.errs: list[np.ndarray] = []
+        self.bases: list[np.ndarray] = []
+        self.r_hat_sum: list[np.ndarray] = []
+        self.r_real_sum: list[np.ndarray] = []
+        self.dream_stats: dict[str, dict[str, list[Any]]] = {
+            f: {"ret": [], "mean": [], "spread": [], "in_play": []} for f in forms
+        }
+
+
+def _games(system: System, capture: UpdateCapture, cfg: Config, games: int, horizon: int,
+           branch_every: int, bar) -> _Gathered:  # fmt: skip
+    """The fresh real games (random streams beyond the run's own games), each with its model
+    horizon and one dream of every form from the game's weights and traces F."""
     forms = dream_forms(cfg)
-    G_dream: dict[str, list[tuple[torch.Tensor, torch.Tensor]]] = {f: [] for f in forms}
-    real_reward, errs, bases, r_hat_sum, r_real_sum = [], [], [], [], []
-    dream_stats: dict[str, dict[str, list[Any]]] = {
-        f: {"ret": [], "mean": [], "spread": [], "in_play": []} for f in forms
-    }
+    got = _Gathered(forms)
     for i in range(games):
-        g = cfg.games + i  # random streams beyond the run's own games
-        system.cfg = base
+        g = cfg.games + i
         tr = Trace()
-        system.agent.capture.clear()
+        capture.G.clear()
         res = awake(system, g, tr)
-        G_real.append(_flat(system.agent.capture[-1]))
-        real_reward.append(res.reward)
+        got.G_real.append(_flat(capture.G[-1]))
+        got.real_reward.append(res.reward)
         xi, action, reward, _ = tr.arrays()
-        e, bl, rs, rr = _branches(system, xi, action, reward, horizon, branch_every, clip)
-        errs.append(e)
-        bases.append(bl)
-        r_hat_sum.append(rs)
-        r_real_sum.append(rr)
+        e, bl, rs, rr = _branches(system, xi, action, reward, horizon, branch_every,
+                                  cfg.phases.dream_clip)  # fmt: skip
+        got.errs.append(e)
+        got.bases.append(bl)
+        got.r_hat_sum.append(rs)
+        got.r_real_sum.append(rr)
         for form, options in forms.items():
-            system.cfg = _config(cfg, n_fut=0, **options)
-            dtr = Trace()
-            system.agent.capture.clear()
-            ret = dream(system, g, 0, dtr, carry=res.carry).ret  # each form from the game's F
-            if i < half:  # the alignment compares half of them with the other real half
-                G_dream[form].append(_flat(system.agent.capture[-1]))
-            dxi, _, _, r_hat = dtr.arrays()
-            w = system.cfg.phases.T_warmup
-            st = dream_stats[form]
-            st["ret"].append(ret)
-            st["mean"].append(r_hat[w:].mean(0))
-            st["spread"].append(r_hat[w:].std(0))
-            if in_play is not None:
-                st["in_play"].append(in_play(dxi[w:]).sum(0))
+            _dream_form(system.with_cfg(_config(cfg, n_fut=0, **options)), capture, g, res,
+                        got, form, i < games // 2)  # fmt: skip
         bar.update(1)
-    G_plan: dict[int, list[tuple[torch.Tensor, torch.Tensor]]] = {}
-    for n_fut in plans:
-        pcfg = _config(cfg, n_fut=n_fut, n_dreams=0)
-        pcfg = pcfg.model_copy(
-            update={"agent": pcfg.agent.model_copy(update={"learn_awake": False})}
-        )
-        system.cfg = pcfg
-        G_plan[n_fut] = []
-        for i in range(half):
-            system.agent.capture.clear()
-            awake(system, cfg.games + games + i, None)
-            G_plan[n_fut].append(_flat(system.agent.capture[-1]))
-            bar.update(1)
-    bar.close()
+    return got
 
-    root = Path(out) if out else run_dir
-    out = ensure_dir(Path(out) if out else run_dir / "diagnose", root)
-    rng = np.random.default_rng(0)
-    paths = [
-        _write_horizon(out, cfg, system, np.concatenate(errs), np.concatenate(bases)),
-        _write_dreams(
-            out,
-            dream_stats,
-            np.stack(real_reward),
-            np.concatenate(r_hat_sum),
-            np.concatenate(r_real_sum),
-            horizon,
-        ),
-        _write_alignment(out, G_real, G_dream, G_plan, n_boot, rng),
-    ]
-    paths.append(_figure(out, cfg, source))
-    return paths
+
+def _dream_form(view: System, capture: UpdateCapture, g: int, res, got: _Gathered, form: str,
+                align: bool) -> None:  # fmt: skip
+    """One dream of ``form`` after game ``g`` (``res``: the game's result and carry); with
+    ``align``, its update joins the alignment's (half of the games, against the other half)."""
+    in_play = IN_PLAY.get(view.cfg.world)
+    dtr = Trace()
+    capture.G.clear()
+    ret = dream(view, g, 0, dtr, carry=res.carry).ret  # each form from the game's F
+    if align:
+        got.G_dream[form].append(_flat(capture.G[-1]))
+    dxi, _, _, r_hat = dtr.arrays()
+    w = view.cfg.phases.T_warmup
+    st = got.dream_stats[form]
+    st["ret"].append(ret)
+    st["mean"].append(r_hat[w:].mean(0))
+    st["spread"].append(r_hat[w:].std(0))
+    if in_play is not None:
+        st["in_play"].append(in_play(dxi[w:]).sum(0))
+
+
+def _plans(system: System, capture: UpdateCapture, cfg: Config, n_fut: int, games: int, bar):
+    """The policy gradients of the plans of horizon ``n_fut`` alone, over half as many fresh
+    games (awake learning off)."""
+    pcfg = _config(cfg, n_fut=n_fut, n_dreams=0)
+    pcfg = pcfg.model_copy(update={"agent": pcfg.agent.model_copy(update={"learn_awake": False})})
+    view = system.with_cfg(pcfg)
+    out = []
+    for i in range(games // 2):
+        capture.G.clear()
+        awake(view, cfg.games + games + i, None)
+        out.append(_flat(capture.G[-1]))
+        bar.update(1)
+    return out
 
 
 def _bar(total: int, progress: bool):

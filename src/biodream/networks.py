@@ -256,8 +256,6 @@ class Agent(SpikingModule):
             self.critic_opt = BatchedAdam({"R_V": (self.R_V, c.lr_V)}, adam)
         self.pi = torch.full((self.B, K), 1.0 / K, device=device, dtype=dtype)
         self.sparse = _sparse(c.kernel, device, c.N)
-        self.capture: list[tuple[torch.Tensor, torch.Tensor]] | None = None
-        """When a list (``biodream diagnose``): updates are collected there, not applied."""
 
     def snapshot(self) -> tuple:
         return (*super().snapshot(), self.pi)
@@ -336,9 +334,6 @@ class Agent(SpikingModule):
     ) -> None:
         """End of an episode: Adam ascent on W^A (G_rec) and R^π (G_out); R^π += α_rout G_out.
         ``dream``: a dream's update, on the dream Adam state when ``agent.dream_adam``."""
-        if self.capture is not None:
-            self.capture.append((G_rec.clone(), G_out.clone()))
-            return
         opt = self.dream_opt if dream and self.dream_opt is not None else self.opt
         opt.grads["W"].copy_(G_rec)
         self._zero_diag(opt.grads["W"])
@@ -353,13 +348,28 @@ class Agent(SpikingModule):
         """The update of an episode without evidence, G = 0 (``agent.update_every_episode``,
         SPEC §6b.1): Adam's t advances, m ← β1 m, v ← β2 v, and the weights move by
         lr·m̂/(√v̂+ε), the momentum of earlier updates; the α_rout step adds 0."""
-        if self.capture is not None:
-            return
         opt = self.dream_opt if dream and self.dream_opt is not None else self.opt
         opt.grads["W"].zero_()
         opt.grads["R_pi"].zero_()
         opt.step(mask)
         self._n_updates += 1
+
+
+class UpdateCapture:
+    """An agent's updates collected in ``G`` (copies of (G_rec, G_out)), never applied: the
+    agent's ``update`` and ``update_on_nothing`` are replaced on that one agent (``biodream
+    diagnose``: the run's weights stay as they are)."""
+
+    def __init__(self, agent: Agent):
+        self.G: list[tuple[torch.Tensor, torch.Tensor]] = []
+        setattr(agent, "update", self.update)  # noqa: B010
+        setattr(agent, "update_on_nothing", self.update_on_nothing)  # noqa: B010
+
+    def update(self, G_rec: torch.Tensor, G_out: torch.Tensor, mask=None, dream=False) -> None:
+        self.G.append((G_rec.clone(), G_out.clone()))
+
+    def update_on_nothing(self, mask=None, dream: bool = False) -> None:
+        pass
 
 
 class WorldModel(SpikingModule):

@@ -379,8 +379,6 @@ def replay_game(
     if m_cfg["delta_clip"] is not None:
         assert clip == m_cfg["delta_clip"], (clip, m_cfg["delta_clip"])
     freeze = m_cfg["freeze_after"]
-    lif_M = ep.lif_M
-    w, opt = ep.st.weights, ep.st.adam
 
     r_star = 0.0  # SPEC §4: r* starts at 0 each game
     for t in range(ep.T):
@@ -413,23 +411,42 @@ def replay_game(
         learns = model_learns and (freeze is None or interactions_so_far < freeze)
         ep.put("model.learned", float(learns))
         if learns:
-            eps_xi = dxi_star - dxi_hat
-            eps_r = r_star - r_hat
-            p = pseudo_derivative(ep.M["v"], lif_M)
-            e, s_bar = ep.M["e"], ep.M["s_bar"]
-            G_rec = np.outer((w["model.R_xi"].T @ eps_xi) * p, e) + m_cfg["c_rec_r"] * np.outer(
-                (w["model.R_r"] * eps_r) * p, e
-            )
-            G_xi = np.outer(eps_xi, s_bar)
-            G_r = eps_r * s_bar
-            zero = m_cfg.get("zero_diag", True)  # absent in runs made before SPEC §6b
-            w["model.W"] = opt["model.W"].ascend(w["model.W"], zero_diag(G_rec, zero))
-            w["model.R_xi"] = opt["model.R_xi"].ascend(w["model.R_xi"], G_xi)
-            w["model.R_r"] = opt["model.R_r"].ascend(w["model.R_r"], G_r)
+            _model_learn(ep, dxi_star - dxi_hat, r_star - r_hat)
 
     if agent_learns or agent_steps:
         ep.agent_update(nothing=not agent_learns)
     return ep.finish()
+
+
+def _model_learn(ep: _Episode, eps_xi: np.ndarray, eps_r: float) -> None:
+    """One Adam ascent step of the world-model rule (SPEC §4) with errors ε_ξ, ε_r."""
+    m_cfg, w, opt = ep.m_cfg, ep.st.weights, ep.st.adam
+    p = pseudo_derivative(ep.M["v"], ep.lif_M)
+    e, s_bar = ep.M["e"], ep.M["s_bar"]
+    G_rec = np.outer((w["model.R_xi"].T @ eps_xi) * p, e) + m_cfg["c_rec_r"] * np.outer(
+        (w["model.R_r"] * eps_r) * p, e
+    )
+    G_xi = np.outer(eps_xi, s_bar)
+    G_r = eps_r * s_bar
+    zero = m_cfg.get("zero_diag", True)  # absent in runs made before SPEC §6b
+    w["model.W"] = opt["model.W"].ascend(w["model.W"], zero_diag(G_rec, zero))
+    w["model.R_xi"] = opt["model.R_xi"].ascend(w["model.R_xi"], G_xi)
+    w["model.R_r"] = opt["model.R_r"].ascend(w["model.R_r"], G_r)
+
+
+def _baseline_credit(ep: _Episode, ph: dict[str, Any], r_hat: float) -> float:
+    """``phases.dream_baseline`` = β: the reward credited, r̂ - b (÷ (σ + 1e-8) with
+    ``dream_baseline_scale``); then b ← β b + (1 - β) r̂, σ² ← β σ² + (1 - β)(r̂ - b_old)²."""
+    beta = ph["dream_baseline"]
+    b_old, var = ep.st.baseline
+    adv = r_hat - b_old
+    if ph.get("dream_baseline_scale", False):
+        adv = adv / (np.sqrt(var) + 1e-8)
+    ep.st.baseline = (
+        beta * b_old + (1 - beta) * r_hat,
+        beta * var + (1 - beta) * (r_hat - b_old) ** 2,
+    )
+    return adv
 
 
 def replay_dream(
@@ -497,19 +514,10 @@ def replay_dream(
         nxt = xi_t + dxi_hat
         xi_pred.append(np.clip(nxt, low, high) if ph["dream_clip"] else nxt)
         rewards.append(r_hat)
-        beta = ph.get("dream_baseline")
-        if beta is None or not agent_learns:
+        if ph.get("dream_baseline") is None or not agent_learns:
             ep.agent_accumulate(a, pi, r_hat)
-            continue
-        b_old, var = ep.st.baseline
-        adv = r_hat - b_old
-        if ph.get("dream_baseline_scale", False):
-            adv = adv / (np.sqrt(var) + 1e-8)
-        ep.st.baseline = (
-            beta * b_old + (1 - beta) * r_hat,
-            beta * var + (1 - beta) * (r_hat - b_old) ** 2,
-        )
-        ep.agent_accumulate(a, pi, adv)
+        else:
+            ep.agent_accumulate(a, pi, _baseline_credit(ep, ph, r_hat))
     if agent_learns or agent_steps:
         ep.agent_update(dream=True, nothing=not agent_learns)
     out, st = ep.finish()

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -123,6 +124,11 @@ class System:
             else self.spec.delta_clip
         )
 
+    def with_cfg(self, cfg: Config) -> System:
+        """The same worlds, networks, streams, variants and ξ range (shared, not copied)
+        under another config: what ``biodream diagnose`` runs its dream forms and plans on."""
+        return dataclasses.replace(self, cfg=cfg)
+
     def clip_range(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Where dreamed ξ is kept: the world's valid range, else the range observed awake."""
         if self.spec.xi_low is not None:
@@ -164,7 +170,7 @@ class System:
         for _ in range(0 if n is None else n - getattr(self.worlds[0], "reset_noops", 0)):
             x = np.stack([xb for xb, _, _ in step_all(self.worlds, [0] * self.B)])
         xi = self.tensor(x)
-        self.xi_start = xi.clone()
+        self.xi_start.copy_(xi)
         return xi
 
     def step_worlds(
@@ -184,8 +190,8 @@ class System:
             run, step_all([self.worlds[b] for b in run], a_np[run].tolist()), strict=True
         ):
             nxt[b], r_np[b], alive[b] = x, r, not done
-        self.xi_min = torch.minimum(self.xi_min, torch.where(live[:, None], xi, self.xi_min))
-        self.xi_max = torch.maximum(self.xi_max, torch.where(live[:, None], xi, self.xi_max))
+        torch.minimum(self.xi_min, torch.where(live[:, None], xi, self.xi_min), out=self.xi_min)
+        torch.maximum(self.xi_max, torch.where(live[:, None], xi, self.xi_max), out=self.xi_max)
         learn, frozen = live.clone(), self.cfg.model.freeze_after
         if frozen is not None:
             learn &= torch.as_tensor(self.interactions < frozen, device=self.device)
