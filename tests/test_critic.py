@@ -91,8 +91,9 @@ def test_the_critic_resumes_from_a_checkpoint(pair, tmp_path):
     system = build_system(cfg)
     assert load_checkpoint(RunDir(d_c, cfg), system) == 3
     t = load_file(str(d_c / "checkpoint" / "state.safetensors"))
-    torch.testing.assert_close(system.agent.R_V, t["agent.critic.R_V"], rtol=0, atol=0)
-    st = system.agent.critic_opt.state_tensors()
+    critic = system.variants["critic"]
+    torch.testing.assert_close(critic.R_V, t["agent.critic.R_V"], rtol=0, atol=0)
+    st = critic.opt.state_tensors()
     torch.testing.assert_close(
         st["R_V.adam.exp_avg"], t["agent.critic.R_V.adam.exp_avg"], rtol=0, atol=0
     )

@@ -8,7 +8,7 @@ update (an ended episode, a frozen model) without touching the others.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -247,13 +247,12 @@ class Agent(SpikingModule):
         self.R_pi = self._t(init_normal(rngs, (K, c.N), c.R_pi_std))
         params = {"W": (self.W, c.lr_W), "R_pi": (self.R_pi, c.lr_R_pi)}
         self.opt = BatchedAdam(params, adam)
-        self.dream_opt = BatchedAdam(params, adam) if c.dream_adam else None
-        """``agent.dream_adam``: the Adam state of dream updates (same W, R^π, own moments)."""
-        self.R_V: torch.Tensor | None = None
-        self.critic_opt: BatchedAdam | None = None
-        if c.critic:  # issue 15 variant 4: V = R^V s̄, from 0
-            self.R_V = self._t(np.zeros((self.B, 1, c.N)))
-            self.critic_opt = BatchedAdam({"R_V": (self.R_V, c.lr_V)}, adam)
+        self.dream_opt: BatchedAdam | None = None
+        """The Adam state of dream updates where a variant gives them their own (same W, R^π,
+        own moments; :mod:`biodream.variants.dream_adam`); None: ``opt``."""
+        self.value_of: Callable[[torch.Tensor], torch.Tensor] | None = None
+        """A variant's value V(s̄) (B,) that the evidence keeps per step
+        (:mod:`biodream.variants.critic`); None: no value."""
         self.pi = torch.full((self.B, K), 1.0 / K, device=device, dtype=dtype)
         self.sparse = _sparse(c.kernel, device, c.N)
 
@@ -281,41 +280,6 @@ class Agent(SpikingModule):
             y = y.clamp(max=self.c.logit_max)
         return torch.softmax(y, dim=-1)
 
-    def state_tensors(self) -> dict[str, torch.Tensor]:
-        """Optimizer state; the dream Adam's under ``dream.<name>.adam.*``; the critic's
-        R^V and its Adam state under ``critic.R_V``, ``critic.R_V.adam.*``."""
-        out = self.opt.state_tensors()
-        if self.dream_opt is not None:
-            out.update({f"dream.{k}": v for k, v in self.dream_opt.state_tensors().items()})
-        if self.critic_opt is not None and self.R_V is not None:
-            out["critic.R_V"] = self.R_V
-            out.update({f"critic.{k}": v for k, v in self.critic_opt.state_tensors().items()})
-        return out
-
-    def load_state_tensors(self, data: dict[str, torch.Tensor]) -> None:
-        self.opt.load_state_tensors(data)
-        for pre, opt in (("dream.", self.dream_opt), ("critic.", self.critic_opt)):
-            if opt is not None:
-                opt.load_state_tensors(
-                    {k[len(pre) :]: v for k, v in data.items() if k.startswith(pre)}
-                )
-        if self.R_V is not None:
-            self.R_V.copy_(data["critic.R_V"])
-
-    def value(self) -> torch.Tensor:
-        """The critic's V = R^V s̄ (B,) (``agent.critic``)."""
-        assert self.R_V is not None
-        return readout(self.R_V, self.state.s_bar).reshape(self.B)
-
-    def learn_value(self, ev: PolicyEvidence) -> None:
-        """End of a real game: one Adam ascent step on R^V along the TD(λ_V) direction
-        Σ_t δ_t z_t of the game's steps (:meth:`PolicyEvidence.value_gradient`)."""
-        assert self.critic_opt is not None
-        if ev.n == 0:
-            return
-        self.critic_opt.grads["R_V"].copy_(ev.value_gradient(self.c.lam_V))
-        self.critic_opt.step()
-
     def accumulate(
         self, ev: PolicyEvidence, action: torch.Tensor, pi: torch.Tensor, r, live=None
     ) -> None:
@@ -327,13 +291,20 @@ class Agent(SpikingModule):
         if live is not None:
             m = live.to(delta.dtype).unsqueeze(-1)
             delta, post = delta * m, post * m
-        ev.add(delta, post, st.e, st.s_bar, r, self.value() if self.R_V is not None else None)
+        ev.add(
+            delta,
+            post,
+            st.e,
+            st.s_bar,
+            r,
+            None if self.value_of is None else self.value_of(st.s_bar),
+        )
 
     def update(
         self, G_rec: torch.Tensor, G_out: torch.Tensor, mask=None, dream: bool = False
     ) -> None:
         """End of an episode: Adam ascent on W^A (G_rec) and R^π (G_out); R^π += α_rout G_out.
-        ``dream``: a dream's update, on the dream Adam state when ``agent.dream_adam``."""
+        ``dream``: a dream's update, on ``dream_opt`` where a variant set one."""
         opt = self.dream_opt if dream and self.dream_opt is not None else self.opt
         opt.grads["W"].copy_(G_rec)
         self._zero_diag(opt.grads["W"])

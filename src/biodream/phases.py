@@ -1,203 +1,36 @@
 """The paper's verbs: ``awake`` (a real game), ``dream`` (the model replaces the world) and
 ``plan`` (short imagined futures inside an awake game), over B realizations at once (SPEC §6).
+
+:class:`System` (and the stream keys) live in :mod:`biodream.system` and are importable here.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 import torch
 
-from .config import Config
-from .hooks import Variants
-from .inputs import InputCode, n_inputs
 from .networks import Agent, ModelStep, Transition, WorldModel
 from .plasticity import PolicyEvidence
 from .recording import NullRecorder
-from .worlds.base import World, WorldSpec, step_all
-
-# Stream purposes: every random draw is keyed (seed, realization, game, purpose, k).
-INIT, WORLD, AWAKE, DREAM, PLAN, BRANCH = 0, 1, 2, 3, 4, 5
-ACTION, AGENT_SPIKES, MODEL_SPIKES, XI0 = 0, 1, 2, 3
-SHARED = 2**32 - 1
-"""The realization index of draws shared by all realizations (``inputs.shared_W_in``)."""
-
-
-class Streams:
-    """Counter-based random streams: one numpy generator per (seed, realization, key...).
-
-    A realization's draws depend only on its own index, never on the batch it runs in.
-    """
-
-    def __init__(self, seed: int, realizations: list[int]):
-        self.seed, self.realizations = seed, realizations
-
-    def rngs(self, *key: int) -> list[np.random.Generator]:
-        return [
-            np.random.default_rng(np.random.SeedSequence([self.seed, r, *key]))
-            for r in self.realizations
-        ]
-
-    def uniform(self, shape: tuple[int, ...], *key: int) -> np.ndarray:
-        """(B, *shape) uniforms in [0, 1)."""
-        return np.stack([g.random(shape) for g in self.rngs(*key)])
-
-    def world_seed(self, b: int) -> int:
-        ss = np.random.SeedSequence([self.seed, self.realizations[b], WORLD])
-        return int(ss.generate_state(1)[0])
-
-
-@dataclass
-class System:
-    """B realizations of the two-module network and their worlds, advancing together."""
-
-    cfg: Config
-    spec: WorldSpec
-    worlds: list[World]
-    agent: Agent
-    model: WorldModel
-    streams: Streams
-    device: torch.device
-    dtype: torch.dtype
-    interactions: np.ndarray  # (B,) agent steps in the real world
-    xi_min: torch.Tensor  # (B, D) range of ξ observed awake
-    xi_max: torch.Tensor
-    xi_start: torch.Tensor  # (B, D) ξ_0 of the last awake game
-    exact_world: bool = True
-    """False once a resumed world could not be restored and restarted from its seed."""
-    variants: Variants = field(default_factory=Variants)
-    """The run's research variants behind their hooks (:mod:`biodream.variants` builds them)."""
-
-    @classmethod
-    def build(cls, cfg: Config, spec: WorldSpec, worlds: list[World]) -> System:
-        device, dtype = torch.device(cfg.device), getattr(torch, cfg.dtype)
-        B = cfg.realizations
-        streams = Streams(cfg.seed, [cfg.realization_offset + b for b in range(B)])
-        D, K = spec.dim, spec.n_actions
-        n_in = n_inputs(D, cfg.inputs.code, cfg.inputs.units)
-        shared = Streams(cfg.seed, [SHARED] * B) if cfg.inputs.shared_W_in else None
-        agent = Agent(cfg.agent, cfg.adam, n_in, K, streams.rngs(INIT, 0), device, dtype,
-                      in_rngs=shared.rngs(INIT, 0) if shared else None)  # fmt: skip
-        model = WorldModel(
-            cfg.model, cfg.adam, D, K, streams.rngs(INIT, 1), device, dtype, n_in=n_in,
-            in_rngs=shared.rngs(INIT, 1) if shared else None,
-        )  # fmt: skip
-        big = torch.full((B, D), float("inf"), dtype=dtype, device=device)
-        return cls(
-            cfg,
-            spec,
-            worlds,
-            agent,
-            model,
-            streams,
-            device,
-            dtype,
-            interactions=np.zeros(B, np.int64),
-            xi_min=big.clone(),
-            xi_max=-big,
-            xi_start=torch.zeros(B, D, dtype=dtype, device=device),
-        )
-
-    # -- small helpers -------------------------------------------------------------
-    @property
-    def B(self) -> int:
-        return self.cfg.realizations
-
-    def tensor(self, a) -> torch.Tensor:
-        return torch.as_tensor(np.asarray(a), dtype=self.dtype).to(self.device)
-
-    def xi_in(self, xi: torch.Tensor) -> torch.Tensor:
-        """What the networks read of ξ: ξ_in = (ξ - offset) / scale, about [0, 1], or its
-        population code (``inputs.code``, :mod:`biodream.inputs`)."""
-        return self.input_code(xi)
-
-    def __post_init__(self):
-        c = self.cfg.inputs
-        offset, scale = self.tensor(self.spec.xi_offset), self.tensor(self.spec.xi_scale)
-        self.input_code = InputCode.from_config(offset, scale, c)
-        self.delta_clip = (
-            self.cfg.model.delta_clip
-            if self.cfg.model.delta_clip is not None
-            else self.spec.delta_clip
-        )
-
-    def with_cfg(self, cfg: Config) -> System:
-        """The same worlds, networks, streams, variants and ξ range (shared, not copied)
-        under another config: what ``biodream diagnose`` runs its dream forms and plans on."""
-        return dataclasses.replace(self, cfg=cfg)
-
-    def clip_range(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Where dreamed ξ is kept: the world's valid range, else the range observed awake."""
-        if self.spec.xi_low is not None:
-            return self.tensor(self.spec.xi_low).expand(self.B, -1), self.tensor(
-                self.spec.xi_high
-            ).expand(self.B, -1)
-        return self.xi_min, self.xi_max
-
-    def spike_uniforms(self, steps: int, *key: int) -> tuple[torch.Tensor | None, ...]:
-        """Per-step uniforms (steps, B, N) for stochastic agent and model spikes, else None."""
-        out: list[torch.Tensor | None] = []
-        for purpose, c in ((AGENT_SPIKES, self.cfg.agent), (MODEL_SPIKES, self.cfg.model)):
-            if c.stochastic:
-                u = self.streams.uniform((steps, c.N), *key, purpose)
-                out.append(self.tensor(u).transpose(0, 1).contiguous())
-            else:
-                out.append(None)
-        return tuple(out)
-
-    def evidence(self, capacity: int) -> PolicyEvidence:
-        a = self.cfg.agent
-        return PolicyEvidence(
-            self.B,
-            a.N,
-            self.spec.n_actions,
-            max(capacity, 1),
-            a.lam,
-            self.cfg.agent_fast,
-            self.device,
-            self.dtype,
-            critic=a.critic,
-        )
-
-    def reset_worlds(self) -> torch.Tensor:
-        """Start a real game: every world reset (then ``phases.reset_noops`` NOOP steps in
-        all, counting the world's own), ξ_0 (B, D) kept as ``xi_start``."""
-        x = np.stack([w.reset() for w in self.worlds])
-        n = self.cfg.phases.reset_noops
-        for _ in range(0 if n is None else n - getattr(self.worlds[0], "reset_noops", 0)):
-            x = np.stack([xb for xb, _, _ in step_all(self.worlds, [0] * self.B)])
-        xi = self.tensor(x)
-        self.xi_start.copy_(xi)
-        return xi
-
-    def step_worlds(
-        self, xi: torch.Tensor, a: torch.Tensor, alive: np.ndarray, acting: bool
-    ) -> Transition:
-        """One real step of every world whose episode runs (``alive``, updated in place), the
-        others hold ξ and take NOOP. Keeps the range of ξ observed awake; when the agent
-        ``acting``, counts its interactions. The model learns where the episode ran and,
-        with ``model.freeze_after`` = K, while the interactions so far are < K."""
-        live_np = alive.copy()
-        live = torch.as_tensor(live_np, device=self.device)
-        a = torch.where(live, a, torch.zeros_like(a))
-        a_np = a.cpu().numpy()
-        nxt, r_np = xi.cpu().numpy().astype(np.float64), np.zeros(self.B)
-        run = np.flatnonzero(live_np)
-        for b, (x, r, done) in zip(
-            run, step_all([self.worlds[b] for b in run], a_np[run].tolist()), strict=True
-        ):
-            nxt[b], r_np[b], alive[b] = x, r, not done
-        torch.minimum(self.xi_min, torch.where(live[:, None], xi, self.xi_min), out=self.xi_min)
-        torch.maximum(self.xi_max, torch.where(live[:, None], xi, self.xi_max), out=self.xi_max)
-        learn, frozen = live.clone(), self.cfg.model.freeze_after
-        if frozen is not None:
-            learn &= torch.as_tensor(self.interactions < frozen, device=self.device)
-        if acting:
-            self.interactions += live_np.astype(np.int64)
-        return Transition(xi, a, self.tensor(nxt), self.tensor(r_np), live, learn, r_np, live_np)
+from .system import (  # noqa: F401  (re-exported: the old names stay importable here)
+    ACTION,
+    AGENT_SPIKES,
+    AWAKE,
+    BRANCH,
+    DREAM,
+    INIT,
+    MODEL_SPIKES,
+    PLAN,
+    SHARED,
+    WORLD,
+    XI0,
+    Streams,
+    System,
+)
+from .worlds.base import World, step_all
 
 
 def _u(u: torch.Tensor | None, t: int) -> torch.Tensor | None:

@@ -1,21 +1,56 @@
-"""``agent.critic`` (issue 15 variant 4): a value V = R^V s̄ that learns by TD(λ_V) from
-every real game, from game 0 (:meth:`biodream.networks.Agent.learn_value`)."""
+"""``agent.critic`` (issue 15 variant 4): a value V = R^V s̄ (R^V from 0) that the agent's
+evidence keeps per step, learning by TD(λ_V) from every real game, from game 0: one Adam
+ascent step on R^V along Σ_t δ_t z_t of the game's steps
+(:meth:`biodream.plasticity.PolicyEvidence.value_gradient`). Checkpointed under
+``agent.critic.R_V`` and ``agent.critic.R_V.adam.*``."""
 
 from __future__ import annotations
 
+import numpy as np
+import torch
+
 from ..hooks import Variant
+from ..neurons import readout
+from ..optimizers import BatchedAdam
+
+PREFIX = "agent.critic."
 
 
 class Critic(Variant):
     name = "critic"
 
+    def __init__(self, system):
+        c, B = system.cfg.agent, system.B
+        self.R_V = torch.as_tensor(np.zeros((B, 1, c.N)), dtype=system.dtype)
+        self.R_V = self.R_V.to(system.device).contiguous()
+        self.opt = BatchedAdam({"R_V": (self.R_V, c.lr_V)}, system.cfg.adam)
+        self.B, self.lam_V = B, c.lam_V
+        system.agent.value_of = self.value
+
+    def value(self, s_bar: torch.Tensor) -> torch.Tensor:
+        """V = R^V s̄ (B,)."""
+        return readout(self.R_V, s_bar).reshape(self.B)
+
     def wants_evidence(self, on: bool) -> bool:
         return True
 
     def after_game(self, system, ev, result, on: bool) -> None:
-        if ev is not None:
-            system.agent.learn_value(ev)
+        if ev is None or ev.n == 0:
+            return
+        self.opt.grads["R_V"].copy_(ev.value_gradient(self.lam_V))
+        self.opt.step()
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        out = {PREFIX + "R_V": self.R_V}
+        out.update({PREFIX + k: v for k, v in self.opt.state_tensors().items()})
+        return out
+
+    def load_tensors(self, t: dict[str, torch.Tensor]) -> None:
+        self.opt.load_state_tensors(
+            {k[len(PREFIX) :]: v for k, v in t.items() if k.startswith(PREFIX)}
+        )
+        self.R_V.copy_(t[PREFIX + "R_V"])
 
 
 def make(system) -> Critic | None:
-    return Critic() if system.cfg.agent.critic else None
+    return Critic(system) if system.cfg.agent.critic else None
