@@ -157,6 +157,6 @@ def watched_game(run_dir: Path, realization: int = 0, cfg: Config | None = None)
     one = watch_config(cfg, realization)
     system, source = trained_system(run_dir, one, b)
     real, imagined = Recorder(), Recorder()
-    awake(system, cfg.games, real)
-    dream(system, cfg.games, 0, imagined)
+    carry = awake(system, cfg.games, real).carry
+    dream(system, cfg.games, 0, imagined, carry=carry)
     return WatchedGame(one, system, source, cfg.games, real, imagined)
