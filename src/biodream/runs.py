@@ -62,6 +62,11 @@ METRICS = (
 )
 
 
+INTEGER_METRICS = frozenset(
+    ("realization", "seed", "game", "interactions", "steps", "dream_env_steps", "dream_sim_steps")
+)
+"""The columns written as integers (the others as floats)."""
+
 SIM_METRICS = ("dream_sim_steps",)
 """The columns after :data:`METRICS` of a run whose branched dreams step the emulator
 (``phases.branch_dynamics=emulator`` or ``branch_reward=emulator``, issue 25): its emulator

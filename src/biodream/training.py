@@ -34,7 +34,7 @@ from .config import Config
 from .networks import STATE_TENSORS
 from .phases import GameResult, Streams, System, awake, dream
 from .recording import Recorder
-from .runs import RunDir, RunError, lock_run
+from .runs import INTEGER_METRICS, RunDir, RunError, lock_run, metrics_columns
 from .safe_io import memory_limit
 from .worlds import make_world
 
@@ -116,30 +116,25 @@ def check_sizes(cfg: Config) -> None:
 
 
 def _rows(cfg: Config, system: System, game: int, res: GameResult, dream_ret) -> list[dict]:
-    rows = []
-    for b in range(cfg.realizations):
-        rows.append(
-            {
-                "realization": cfg.realization_offset + b,
-                "seed": cfg.seed,
-                "game": game,
-                "interactions": int(system.interactions[b]),
-                "reward": float(res.reward[b]),
-                "model_xi_error": float(res.model_xi_error[b]),
-                "model_r_error": float(res.model_r_error[b]),
-                "entropy": float(res.entropy[b]),
-                "agent_rate": float(res.agent_rate[b]),
-                "model_rate": float(res.model_rate[b]),
-                "dream_return": None if dream_ret is None else float(dream_ret[b]),
-                "steps": int(res.steps[b]),
-                "dream_env_steps": None
-                if res.dream_env_steps is None
-                else int(res.dream_env_steps[b]),
-            }
-        )
-        if res.dream_sim_steps is not None:  # a column of ceiling runs only (issue 25)
-            rows[-1]["dream_sim_steps"] = int(res.dream_sim_steps[b])
-    return rows
+    """One metrics.csv row per realization, the columns of :func:`runs.metrics_columns`: the
+    run's own (realization, seed, game, interactions, dream_return), the rest the awake
+    game's :class:`GameResult` fields of the same names."""
+    B = cfg.realizations
+    own = {
+        "realization": cfg.realization_offset + np.arange(B),
+        "seed": np.full(B, cfg.seed),
+        "game": np.full(B, game),
+        "interactions": system.interactions,
+        "dream_return": dream_ret,
+    }
+    cols = {k: own[k] if k in own else getattr(res, k) for k in metrics_columns(cfg)}
+    return [
+        {
+            k: None if v is None else int(v[b]) if k in INTEGER_METRICS else float(v[b])
+            for k, v in cols.items()
+        }
+        for b in range(B)
+    ]
 
 
 def _check_finite(system: System, game: int) -> None:
