@@ -9,8 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from tests.test_cli import run
+from conftest import biodream
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -27,7 +26,7 @@ def example(name: str, *args, timeout: int = 300) -> subprocess.CompletedProcess
 def trained(tmp_path_factory):
     """A tiny Pong-from-RAM run (preset debug) with game 3 recorded."""
     out = tmp_path_factory.mktemp("examples") / "run"
-    p = run("train", "--preset", "debug", "--no-progress", "-B", "2", "--games", "4",
+    p = biodream("train", "--preset", "debug", "--no-progress", "-B", "2", "--games", "4",
             "--record", "3", "--out", str(out))  # fmt: skip
     assert p.returncode == 0, p.stderr
     return out
