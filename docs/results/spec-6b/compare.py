@@ -74,3 +74,16 @@ for name, (old_dir, new_dir) in PAIRS.items():
         print(f"  {label} block means (games)  " + "  ".join(marks))
         print(f"  {label} take-off: block mean >= -1 {take_off(m, -1.0)}; >= 0 {take_off(m, 0.0)}")
     print()
+
+# Fig 2C's own question under SPEC §6b: dreaming against no dreaming, both rerun
+new_dirs = {k: HERE / "fig2c" / k for k in ("dreaming", "no-dreaming")}
+if all((d / "DONE").exists() or any(d.glob("part*/DONE")) for d in new_dirs.values()):
+    m = {k: stats.load_metrics(d) for k, d in new_dirs.items()}
+    a = {k: stats.auc(v, first_game=50) for k, v in m.items()}
+    hl, lo, hi = stats.hodges_lehmann(a["dreaming"], a["no-dreaming"])
+    p = mannwhitneyu(a["dreaming"], a["no-dreaming"], alternative="two-sided").pvalue
+    print("Fig 2C under SPEC §6b, dreaming vs no dreaming (AUC from game 50)")
+    for k, v in a.items():
+        print(f"  {k:12s} {v.mean():+.3f} ± {stats.mean_sem(v)[1]:.3f}  per realization "
+              + " ".join(f"{x:+.2f}" for x in np.sort(v)))  # fmt: skip
+    print(f"  shift: HL {hl:+.3f} [{lo:+.3f}, {hi:+.3f}], two-sided Mann-Whitney p = {p:.3f}")
