@@ -1,4 +1,4 @@
-"""Byte-identity check for refactors (issue 28): tiny float64 runs of every phase and variant.
+"""Byte-identity check for refactors (issue 28): tiny float64 runs of the phases and variants.
 
     python tools/golden.py --write tools/golden.json   # on the commit before a refactor
     python tools/golden.py --check tools/golden.json   # after it: exit 1 on any difference
@@ -36,7 +36,9 @@ CASES: dict[str, tuple[str, list[str]]] = {
     "no-awake-pg": ("authors", ["agent.learn_awake=false", "model.freeze_after=60"]),
     "baseline": ("authors", ["phases.dream_baseline=0.9", "phases.dream_baseline_scale=true"]),
     "gate": ("authors", ["phases.dream_gate=true"]),
-    "stop": ("authors", ["phases.dream_stop_out_of_play=true", "phases.T_dream=50", "games=4"]),
+    # no "stop" case: in runs this small no dreamed ball leaves play after being in it, so
+    # phases.dream_stop_out_of_play changes nothing here (checked: identical hashes with and
+    # without it); its rule is tested in tests/test_dream_variants.py
     "branch": ("authors", ["phases.dream_branch=2", "phases.n_dreams=0"]),
     "replay": ("authors", ["phases.n_dreams=0", "phases.replay_updates=2"]),
     "dream-adam": ("authors", ["agent.dream_adam=true"]),

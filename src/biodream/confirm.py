@@ -20,7 +20,7 @@ import numpy as np
 from . import stats
 from .config import Config, load_config
 from .figures import FigureError, run_config
-from .panels import Panel, condition_config, condition_dirs
+from .panels import ExperimentError, Panel, condition_config, condition_dirs, get_panel
 from .scheduling import config_differences
 from .stats import Contrast, StatsError
 
@@ -48,6 +48,16 @@ def config_problems(cond_dir: Path, wanted: Config) -> list[str]:
     if sorted(covered) != list(range(lo, hi)):
         differs.append(f"realization_offset: parts cover {sorted(covered)}, not {lo}..{hi - 1}")
     return sorted(set(differs))
+
+
+def registered(name: str, why: str) -> Panel | None:
+    """The confirmation panel ``name`` once it is registered in ``panels.PANELS`` (after its
+    screening has chosen); else ``None``, with ``why`` printed."""
+    try:
+        return get_panel(name)
+    except ExperimentError:
+        print(f"the panel {name} is not registered yet ({why}): no verdict")
+        return None
 
 
 def ready_runs(panel: Panel, root: Path) -> dict[str, Path] | None:

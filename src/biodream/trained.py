@@ -76,23 +76,7 @@ def agent_frames(run_dir: Path | str, n_frames: int, seed: int) -> np.ndarray:
     encoder's training and held-out frames (``biodream encoder train --agent-run``)."""
     run_dir = Path(run_dir)
     cfg = read_config(run_dir)
-    one = cfg.model_copy(
-        update={
-            "realizations": 1,
-            "record": [],
-            "seed": seed,
-            "agent": cfg.agent.model_copy(
-                update={
-                    "learn_awake": False,
-                    "learn_dream": False,
-                    "start_learn": 0,
-                    "update_every_episode": False,
-                }
-            ),
-            "model": cfg.model.model_copy(update={"freeze_after": 0}),
-            "phases": cfg.phases.model_copy(update={"n_dreams": 0, "n_fut": 0}),
-        }
-    )
+    one = frozen(cfg, {"realizations": 1, "record": [], "seed": seed}, n_dreams=0, n_fut=0)
     system, _ = trained_system(run_dir, one, 0)
     out: list[np.ndarray] = []
     game = 0
@@ -104,28 +88,27 @@ def agent_frames(run_dir: Path | str, n_frames: int, seed: int) -> np.ndarray:
     return np.stack(out[:n_frames])
 
 
+def frozen(cfg: Config, top: dict, **phases) -> Config:
+    """``cfg`` with nothing learning (agent and model), the top-level fields ``top`` and the
+    phase fields ``phases``: how a trained run is replayed."""
+    agent = {"learn_awake": False, "learn_dream": False, "start_learn": 0}
+    return cfg.model_copy(
+        update={
+            **top,
+            "agent": cfg.agent.model_copy(update={**agent, "update_every_episode": False}),
+            "model": cfg.model.model_copy(update={"freeze_after": 0}),
+            "phases": cfg.phases.model_copy(update=phases),
+        }
+    )
+
+
 def watch_config(cfg: Config, realization: int) -> Config:
     """The config one realization of a trained run is watched with: one realization,
     nothing learns, no plans; the run's own dream start, a random one made the real game's
     start (so the real and the dreamed frames begin alike)."""
-    one = cfg.model_copy(
-        update={"realizations": 1, "realization_offset": realization, "record": []}
-    )
-    dream_init = "start" if one.phases.dream_init == "random" else one.phases.dream_init
-    return one.model_copy(
-        update={
-            "agent": one.agent.model_copy(
-                update={
-                    "learn_awake": False,
-                    "learn_dream": False,
-                    "start_learn": 0,
-                    "update_every_episode": False,
-                }
-            ),
-            "model": one.model.model_copy(update={"freeze_after": 0}),
-            "phases": one.phases.model_copy(update={"dream_init": dream_init, "n_fut": 0}),
-        }
-    )
+    dream_init = "start" if cfg.phases.dream_init == "random" else cfg.phases.dream_init
+    top = {"realizations": 1, "realization_offset": realization, "record": []}
+    return frozen(cfg, top, dream_init=dream_init, n_fut=0)
 
 
 class WatchedGame(NamedTuple):

@@ -32,7 +32,7 @@ import sys
 from pathlib import Path
 
 from biodream import confirm
-from biodream.panels import CEILING_REFERENCE, ExperimentError, Panel, get_panel
+from biodream.panels import CEILING_REFERENCE, Panel
 
 FIRST_GAME = 50
 PAYS_SHIFT = 0.2
@@ -42,15 +42,12 @@ GAMES_PER_INTERACTION = 1 / 100  # 100 agent steps per Pong game (SPEC: T = 100)
 
 
 def main(root: Path, panel: Panel | None = None) -> int:
+    panel = panel or confirm.registered(
+        "ceiling-confirm",
+        "PROTOCOL.md: its best ceiling condition and best learner are chosen by the screening",
+    )
     if panel is None:
-        try:
-            panel = get_panel("ceiling-confirm")
-        except ExperimentError:
-            print(
-                "the panel ceiling-confirm is not registered yet (PROTOCOL.md: its best ceiling "
-                "condition and best learner are chosen by the screening): no verdict"
-            )
-            return 1
+        return 1
     dirs = confirm.ready_runs(panel, root)
     if dirs is None:
         return 1

@@ -26,7 +26,7 @@ import sys
 from pathlib import Path
 
 from biodream import confirm, stats
-from biodream.panels import ExperimentError, Panel, get_panel
+from biodream.panels import Panel
 
 FIRST_GAME = 50
 PAYS_SHIFT = 0.2
@@ -38,15 +38,11 @@ ANCHOR = {"dreaming": -0.145, "no dreaming": -0.736}
 
 
 def main(root: Path, panel: Panel | None = None) -> int:
+    panel = panel or confirm.registered(
+        "dynapse-confirm", "PROTOCOL.md: the screening picks its lr"
+    )
     if panel is None:
-        try:
-            panel = get_panel("dynapse-confirm")
-        except ExperimentError:
-            print(
-                "the panel dynapse-confirm is not registered yet (PROTOCOL.md: the screening "
-                "picks its lr): no verdict"
-            )
-            return 1
+        return 1
     dirs = confirm.ready_runs(panel, root)
     if dirs is None:
         return 1

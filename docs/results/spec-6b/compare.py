@@ -87,3 +87,21 @@ if all((d / "DONE").exists() or any(d.glob("part*/DONE")) for d in new_dirs.valu
         print(f"  {k:12s} {v.mean():+.3f} ± {stats.mean_sem(v)[1]:.3f}  per realization "
               + " ".join(f"{x:+.2f}" for x in np.sort(v)))  # fmt: skip
     print(f"  shift: HL {hl:+.3f} [{lo:+.3f}, {hi:+.3f}], two-sided Mann-Whitney p = {p:.3f}")
+
+print("\nrealizations at the floor: a 50-game block mean of -2 (every point lost) in the first")
+print("500 games; their last block mean, and the last game's policy entropy (theirs / the others')")
+for name, d in (
+    ("Fig 2C dreaming, SPEC §6b", HERE / "fig2c" / "dreaming"),
+    ("Fig 2C no dreaming, SPEC §6b", HERE / "fig2c" / "no-dreaming"),
+    ("Fig 2D, SPEC §6b", HERE / "fig2d" / "dreaming-no-awake-policy-gradient"),
+    ("Fig 2C dreaming, before §6b", RESULTS / "fig2c-authors-dream" / "dreaming"),
+    ("Fig 2D, before §6b", RESULTS / "fig2d-authors-dream" / "dreaming-no-awake-policy-gradient"),
+):
+    v = stats.load_metrics(d)
+    y, e = stats.block_curve(v)[1], v.columns["entropy"][:, -1]
+    low = [i for i, row in enumerate(y) if (row[:10] == -2).any()]
+    rest = [i for i in range(len(y)) if i not in low]
+    print(
+        f"  {name:30s} {low}: last block {np.round(y[low, -1], 2).tolist()}, entropy "
+        f"{np.round(e[low], 2).tolist()} / {e[rest].min():.2f}-{e[rest].max():.2f}"
+    )

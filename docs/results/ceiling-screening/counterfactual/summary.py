@@ -10,7 +10,8 @@ from the `biodream diagnose RUN --counterfactual` tables in this folder (descrip
 
 Per run and k (policy steps after the action): the model's error on the change of ξ over
 the 1 + k steps (RMS over RAM variables, mean over the 3 actions) against the persistence
-baseline's (no change), on all rollouts and on those whose ball stays in play; the rank
+baseline's (no change) and their ratio, on all rollouts and on those whose ball stays in
+play; the rank
 correlation of the model's predicted return over the actions with the emulator's (over the
 starts where both vary: n); and, on the starts where the emulator's returns differ over the
 actions (decisive, their fraction), how often the model's best action is the emulator's
@@ -30,7 +31,8 @@ def mean(row: dict, key: str) -> float:
 
 print(
     f"{'run':40s} {'k':>3s} {'dξ rmse':>8s} {'persist':>8s} {'in play':>8s} {'persist':>8s}"
-    f" {'spearman (n)':>14s} {'decisive':>9s} {'best: model':>12s} {'chance':>7s}"
+    f" {'ratio':>6s} {'in-play ratio':>13s} {'spearman (n)':>14s} {'decisive':>9s}"
+    f" {'best: model':>12s} {'chance':>7s}"
 )
 for d in sorted(p for p in HERE.iterdir() if (p / "counterfactual.csv").exists()):
     for r in csv.DictReader(open(d / "counterfactual.csv", newline="")):
@@ -38,6 +40,8 @@ for d in sorted(p for p in HERE.iterdir() if (p / "counterfactual.csv").exists()
         print(
             f"{d.name:40s} {r['k']:>3s} {mean(r, 'xi_rmse'):8.2f} {mean(r, 'persist_rmse'):8.2f}"
             f" {mean(r, 'xi_rmse_inplay'):8.2f} {mean(r, 'persist_rmse_inplay'):8.2f}"
+            f" {mean(r, 'xi_rmse') / mean(r, 'persist_rmse'):6.2f}"
+            f" {mean(r, 'xi_rmse_inplay') / mean(r, 'persist_rmse_inplay'):13.2f}"
             f" {sp:>14s} {float(r['decisive']):9.3f} {float(r['best_model_decisive']):12.2f}"
             f" {float(r['best_persist_decisive']):7.2f}"
         )
