@@ -431,7 +431,7 @@ _CHIP_NEURON: dict[str, Any] = {
 _DYNAPSE: dict[str, Any] = {
     "agent": {
         **_CHIP_NEURON,
-        "in_w": 0.1,
+        "in_w": 0.02,
         "c_y": 5.0,
         "logit_max": 50.0,
         "lam": 0.998,
@@ -444,7 +444,7 @@ _DYNAPSE: dict[str, Any] = {
     },
     "model": {
         **_CHIP_NEURON,
-        "in_w": 0.1,
+        "in_w": 0.02,
         "c_a": 0.0,
         "lr_R_xi": 0.002,
         "lr_R_r": 0.0004,
@@ -486,8 +486,9 @@ counts (τ_ro = 2 env steps); an action-blind model; logits clipped at 50; the p
 every game from game 1 on (the follow-up's from game 0: Adam's t one less) and after every
 dream, evidence from the 52nd game; games and dreams from a reset + 18 NOOPs that no network
 sees; one 50-step dream per game, traces reset, no clip. NOT reproduced: the chip's analog
-neuron and synapse dynamics (a LIF stand-in, τ_m 10 ms, h -8, w_res 100, in_w calibrated for a
-few spikes per window), its device mismatch and noise, its generators' regular spike trains
+neuron and synapse dynamics (a LIF stand-in, τ_m 10 ms, h -8, w_res 100, in_w 0.02 calibrated
+so that the untrained policy's games 1-50 score as the follow-up's first block: -1.64 vs
+-1.65; docs/results/dynapse/calibration), its device mismatch and noise, its generators' regular spike trains
 (held analog input instead), the dreaming agent's longer count window, and its connectivity
 draws."""
 """What ``dynapse`` follows and what it leaves out (``biodream presets``)."""

@@ -1,0 +1,65 @@
+"""Calibrate the `dynapse` preset's LIF stand-in (issue 26 §2) on its one public
+pre-learning number: the follow-up's first 50-game block, which lies before its learning
+starts (game > 50), is -1.658 +- 0.059 (dreaming) and -1.646 +- 0.072 (no dreaming), mean
++- s.e.m. over 10 repetitions (docs/anchors/dynapse-protocol.md §3).
+
+For each input weight in_w (both modules; 0.001 gives no spike, so a uniform policy) this trains
+10 realizations x 50 games of `--preset dynapse --dreams 0` with no policy learning
+(agent.start_learn beyond the games), so each game is played by the initial, untrained
+policy, and prints per in_w: the mean reward of games 1-50 (the follow-up's first block,
+game 0 is in no block) with its s.e.m. over realizations, the policy entropy (nats; uniform
+ln 3 = 1.10) and the agent's firing (agent_rate: spikes per neuron per 1-ms step).
+
+    python docs/results/dynapse/calibration/calibrate.py run      # ~1.5 min per in_w, one core
+    python docs/results/dynapse/calibration/calibrate.py summary > .../summary.txt
+"""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).parent
+IN_W = (0.001, 0.01, 0.02, 0.03, 0.05, 0.1)
+GAMES, R = 51, 10
+FOLLOW_UP = (-1.652, 0.065)  # first block, both conditions pooled (their means, mean s.e.m.)
+
+
+def run() -> None:
+    for w in IN_W:
+        out = HERE / f"in_w-{w}"
+        if (out / "metrics.csv").exists():
+            continue
+        subprocess.run(
+            [sys.executable, "-m", "biodream", "train", "--preset", "dynapse", "--dreams", "0",
+             "--games", str(GAMES), "-B", str(R), "--no-progress", "--threads", "1", "--out", str(out),
+             "--set", f"agent.start_learn={GAMES + 1}",
+             "--set", f"agent.in_w={w}", "--set", f"model.in_w={w}"],
+            check=True,
+        )
+        for junk in ("weights.safetensors", "checkpoint", "reward.png", "records"):
+            p = out / junk
+            if p.is_dir():
+                subprocess.run(["rm", "-r", str(p)], check=True)
+            elif p.exists():
+                p.unlink()
+
+
+def summary() -> None:
+    print(f"follow-up, games 1-50 before learning: {FOLLOW_UP[0]:+.3f} +- {FOLLOW_UP[1]:.3f}")
+    print("in_w   reward g1-50 (+- sem)   entropy g1-50 [min, max]   agent_rate")
+    for w in IN_W:
+        rows = list(csv.DictReader(open(HERE / f"in_w-{w}" / "metrics.csv")))
+        col = lambda k: np.array([float(x[k]) for x in rows]).reshape(GAMES, R)[1:]  # noqa: E731
+        r, e, a = col("reward"), col("entropy"), col("agent_rate")
+        per = r.mean(axis=0)
+        print(
+            f"{w:<6} {per.mean():+.3f} +- {per.std(ddof=1) / np.sqrt(R):.3f}        "
+            f"{e.mean():.3f} [{e.min():.3f}, {e.max():.3f}]       {a.mean():.4f}"
+        )
+
+
+if __name__ == "__main__":
+    {"run": run, "summary": summary}[sys.argv[1]]()
