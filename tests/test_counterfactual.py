@@ -13,7 +13,7 @@ import pytest
 from biodream import counterfactual as cf
 from biodream.cli import main
 from biodream.config import resolve
-from biodream.diagnose import _config
+from biodream.diagnose import capture_config
 from biodream.networks import UpdateCapture
 from biodream.phases import awake
 from biodream.training import train
@@ -54,7 +54,7 @@ def test_the_instrument_on_a_tiny_run(run, tmp_path):
     assert float(rows[1]["persist_rmse_a1"]) == pytest.approx(np.sqrt((true_d**2).mean()))
     # the emulator's rollouts are the real game's states stepped on their actions: the same
     # game again (same streams), its state at each start restored in a fresh emulator
-    cfg = _config(resolve("authors", SETS, world="pong-ram", realizations=2, games=2,
+    cfg = capture_config(resolve("authors", SETS, world="pong-ram", realizations=2, games=2,
                           dtype="float64"), n_fut=0, n_dreams=0, dream_branch=1,
                   branch_dynamics="emulator", branch_reward="model")  # fmt: skip
     system, _ = trained_system(run, cfg)

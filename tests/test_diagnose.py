@@ -11,7 +11,7 @@ import pytest
 from conftest import biodream, one_line
 
 from biodream.config import resolve
-from biodream.diagnose import _cos_boot
+from biodream.diagnose import cos_boot
 from biodream.training import train
 
 SMALL = [
@@ -87,7 +87,7 @@ def test_cosine_of_expected_updates() -> None:
     g = np.random.default_rng(1)
     A = g.normal(size=(40, 3, 50)) + 0.5
     Bm = g.normal(size=(30, 3, 50)) + 0.5
-    c = _cos_boot(A, Bm, 500, np.random.default_rng(0))
+    c = cos_boot(A, Bm, 500, np.random.default_rng(0))
     deb, plain = [], []
     for b in range(3):
         X, Y = A[:, b], Bm[:, b]
@@ -105,22 +105,22 @@ def test_cosine_of_expected_updates() -> None:
     C = g.normal(size=(30, 3, 50))
     C[..., :25] += 0.5
     C[..., 25:] -= 0.5  # a mean orthogonal to A's
-    c0 = _cos_boot(A, C, 500, np.random.default_rng(0))
+    c0 = cos_boot(A, C, 500, np.random.default_rng(0))
     for k in ("plain", "debiased"):
         assert c0[f"{k}_low"] < 0.0 < c0[f"{k}_high"] and abs(c0[k]) < 0.1
     # pure noise: the debiased norms are not resolvable, the plain cosine is near 0
-    Z = _cos_boot(g.normal(size=(10, 3, 50)), g.normal(size=(10, 3, 50)), 100, g)
+    Z = cos_boot(g.normal(size=(10, 3, 50)), g.normal(size=(10, 3, 50)), 100, g)
     assert abs(Z["plain"]) < 0.3
 
 
 def test_diagnose_captures_no_equal_update_replays() -> None:
     """A run of the equal-update control: diagnose's captured update must be the one it asks
     for (a plan's, a dream's), not the game's evidence replayed after it."""
-    from biodream.diagnose import _config
+    from biodream.diagnose import capture_config
 
     cfg = resolve("authors", [*SMALL, "phases.replay_updates=3"], world="pong-ram")
-    assert _config(cfg, n_fut=2).phases.replay_updates == 0
-    assert _config(cfg, n_fut=2).phases.n_fut == 2
+    assert capture_config(cfg, n_fut=2).phases.replay_updates == 0
+    assert capture_config(cfg, n_fut=2).phases.n_fut == 2
 
 
 def test_compare_command(run_dir: Path, tmp_path: Path) -> None:

@@ -21,7 +21,7 @@ from biodream.config import ConfigError, resolve
 from biodream.phases import Uniforms, imagine
 from biodream.plasticity import reward_baseline
 from biodream.training import build_system, train
-from biodream.variants.branch import _shifted
+from biodream.variants.branch import shifted
 from biodream.variants.gate import GATE_GAMES
 from biodream.worlds.base import IN_PLAY
 
@@ -257,7 +257,7 @@ def test_gated_dreams_update_only_where_the_gate_is_open(default, tmp_path):
 
 def test_shifted_uniforms_follow_each_realizations_own_steps():
     u = torch.arange(2 * 5 * 3, dtype=torch.float64).view(5, 2, 3)
-    got = _shifted(u, torch.tensor([0, 2]))
+    got = shifted(u, torch.tensor([0, 2]))
     torch.testing.assert_close(got[:, 0], u[:, 0])
     torch.testing.assert_close(got[2:, 1], u[:3, 1])
 

@@ -26,11 +26,11 @@ from conftest import BIODREAM, ENV, biodream, one_line, start
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
+from biodream.checkpoints import digest
 from biodream.config import load_config
 from biodream.runs import lock_run, run_finished
 from biodream.safe_io import RunError
 from biodream.scheduling import copy_run, finished_runs, reuse_finished
-from biodream.training import _digest
 from biodream.worlds.gym_world import STATE_PICKLE
 
 B = 2
@@ -99,7 +99,7 @@ def rewrite_checkpoint(d: Path, edit_tensors=None, edit_meta=None, rehash=True) 
     if edit_meta:
         edit_meta(meta)
     if rehash and "sha256" in meta:
-        meta["sha256"] = _digest(t, meta)
+        meta["sha256"] = digest(t, meta)
     save_file(t, str(path), metadata=meta)
 
 

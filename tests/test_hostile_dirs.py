@@ -192,15 +192,15 @@ def _rehash(d: Path) -> None:
     are not signatures), so that only the import guard stands."""
     from safetensors import safe_open
 
+    from biodream.checkpoints import digest
     from biodream.runs import config_hash, done_record
-    from biodream.training import _digest
 
     path = d / "checkpoint" / "state.safetensors"
     t = load_file(str(path))
     with safe_open(str(path), "pt") as f:
         meta = dict(f.metadata())
     meta["config_sha256"] = config_hash(d)
-    meta["sha256"] = _digest(t, meta)
+    meta["sha256"] = digest(t, meta)
     save_file(t, str(path), metadata=meta)
     (d / "DONE").write_text(done_record(d))
 
@@ -506,7 +506,7 @@ def test_a_figure_refuses_the_folder_of_another_panel(tmp_path, finished):
 def test_a_crafted_gym_state_is_refused_in_one_line(tmp_path, attack):
     from safetensors import safe_open
 
-    from biodream.training import _digest
+    from biodream.checkpoints import digest
 
     d = tmp_path / "cartpole"
     args = ["--world", "gym:CartPole-v1", "--set", "phases.T_startup=0", "--games", 3]
@@ -527,7 +527,7 @@ def test_a_crafted_gym_state_is_refused_in_one_line(tmp_path, attack):
     t["world.0"] = torch.frombuffer(bytearray(tag + json.dumps(state).encode()), dtype=torch.uint8)
     meta["games_done"] = "2"  # so that a game is played from the crafted state
     meta.pop("metrics_sha256", None)
-    meta["sha256"] = _digest(t, meta)
+    meta["sha256"] = digest(t, meta)
     save_file(t, str(path), metadata=meta)
     assert "checkpoint" in one_line(biodream("train", "--resume", d, "--no-progress"))
 
@@ -539,7 +539,7 @@ def test_a_crafted_atari_state_is_refused_in_one_line(tmp_path, attack):
     the emulator's SystemError traceback."""
     from safetensors import safe_open
 
-    from biodream.training import _digest
+    from biodream.checkpoints import digest
 
     d = tmp_path / "pong"
     args = ["--world", "pong-ram", "--set", "phases.T=5", "--set", "phases.T_startup=2"]
@@ -561,7 +561,7 @@ def test_a_crafted_atari_state_is_refused_in_one_line(tmp_path, attack):
     t["world.0"] = torch.frombuffer(bytearray(raw), dtype=torch.uint8)
     meta["games_done"] = "2"
     meta.pop("metrics_sha256", None)
-    meta["sha256"] = _digest(t, meta)
+    meta["sha256"] = digest(t, meta)
     save_file(t, str(path), metadata=meta)
     p = biodream("train", "--resume", d, "--no-progress")
     assert "Traceback" not in p.stderr
@@ -647,7 +647,7 @@ def test_diagnose_reads_its_tables_back_safely(tmp_path, damage):
     import time
     from types import SimpleNamespace
 
-    from biodream.diagnose import _figure
+    from biodream.diagnose import diagnose_figure
     from biodream.safe_io import RunError
 
     out = tmp_path / "diagnose"
@@ -668,7 +668,7 @@ def test_diagnose_reads_its_tables_back_safely(tmp_path, damage):
     cfg = SimpleNamespace(world="pong-ram", realizations=1)
     t0 = time.monotonic()
     with pytest.raises(RunError) as err:
-        _figure(out, cfg, "weights.safetensors")  # type: ignore[arg-type]
+        diagnose_figure(out, cfg, "weights.safetensors")  # type: ignore[arg-type]
     assert time.monotonic() - t0 < 3
     assert "horizon.csv" in str(err.value) and "\n" not in str(err.value)
     assert not (out / "diagnose.png").exists()
@@ -677,14 +677,14 @@ def test_diagnose_reads_its_tables_back_safely(tmp_path, damage):
 def test_diagnose_figure_from_good_tables(tmp_path):
     from types import SimpleNamespace
 
-    from biodream.diagnose import _figure
+    from biodream.diagnose import diagnose_figure
 
     out = tmp_path / "diagnose"
     out.mkdir()
     (out / "horizon.csv").write_text(HORIZON)
     (out / "alignment.csv").write_text(ALIGNMENT)
     cfg = SimpleNamespace(world="pong-ram", realizations=1)
-    assert _figure(out, cfg, "weights.safetensors").is_file()  # type: ignore[arg-type]
+    assert diagnose_figure(out, cfg, "weights.safetensors").is_file()  # type: ignore[arg-type]
 
 
 # --------------------------------------------------------------------------- bench, sweep

@@ -28,12 +28,12 @@ from biodream.runs import RunDir, read_config
 from biodream.training import (
     STATE_TENSORS,
     build_system,
+    game_rows,
     load_checkpoint,
     play_game,
     save_checkpoint,
     train,
 )
-from biodream.training import _rows as game_rows
 from biodream.worlds import WORLDS
 
 B = 2

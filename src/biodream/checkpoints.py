@@ -34,7 +34,7 @@ from .safe_io import TEXT_LIMIT, ensure_dir, read_text
 from .worlds.base import UntrustedState
 
 
-def _digest(t: dict[str, torch.Tensor], meta: dict[str, str]) -> str:
+def digest(t: dict[str, torch.Tensor], meta: dict[str, str]) -> str:
     """SHA-256 of names, dtypes, shapes and bytes, and of every metadata entry: a damaged
     or edited checkpoint is refused, not used. Not a signature: see ``--trust-pickle``."""
     h = hashlib.sha256()
@@ -79,7 +79,7 @@ def save_checkpoint(run: RunDir, system: System, games_done: int) -> None:
         "config_sha256": config_hash(run.path),
         "metrics_sha256": run.metrics_sha256(),
     }
-    meta["sha256"] = _digest(t, meta)
+    meta["sha256"] = digest(t, meta)
     atomic_save_tensors(run.checkpoint / "state.safetensors", t, meta, run.path)
     atomic_write_text(
         run.checkpoint / "state.json",
@@ -102,7 +102,7 @@ def read_checkpoint(run_dir: Path) -> tuple[dict[str, torch.Tensor], dict[str, s
         ) from None
     if "sha256" not in meta:
         raise RunError(f"{path}: checkpoint without a checksum; delete it to start over")
-    if meta["sha256"] != _digest(t, meta):
+    if meta["sha256"] != digest(t, meta):
         raise RunError(f"{path}: damaged checkpoint (checksum mismatch); delete it to start over")
     if meta.get("config_sha256") != config_hash(Path(run_dir)):
         raise RunError(

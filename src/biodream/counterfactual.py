@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .diagnose import _config
+from .diagnose import capture_config
 from .networks import UpdateCapture
 from .phases import ACTION, Carry, System, _u, awake
 from .runs import RunError, read_config
@@ -69,7 +69,7 @@ def counterfactual(
     if every < 1 or games < 1:
         raise RunError("diagnose --counterfactual: --games and --every must be at least 1")
     # one branched dream of the emulator: the awake game keeps its inputs and emulator states
-    base = _config(
+    base = capture_config(
         cfg, n_fut=0, n_dreams=0, dream_branch=1, branch_dynamics="emulator",
         branch_reward="model",
     )  # fmt: skip

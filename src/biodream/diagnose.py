@@ -19,7 +19,7 @@ of every realization, the weights fixed at the run's last ones:
   against the other half of the real games, per realization and averaged over realizations,
   with a bootstrap 95 % interval over games; the two halves of the real games against each
   other are the reference (the most two sets of real games of that size agree). A debiased
-  estimate of the cosine of the expected updates is given beside it (see :func:`_cos_boot`).
+  estimate of the cosine of the expected updates is given beside it (see :func:`cos_boot`).
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ class Trace(NullRecorder):
         return tuple(np.stack(x) for x in (self.xi, self.action, self.reward, self.r_hat))
 
 
-def _config(cfg: Config, **phases) -> Config:
+def capture_config(cfg: Config, **phases) -> Config:
     """The run's config with learning off except the captured agent update."""
     return cfg.model_copy(
         update={
@@ -178,7 +178,7 @@ def _corr(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.mean(out)) if out else math.nan
 
 
-def _cos_boot(A: np.ndarray, Bm: np.ndarray, n_boot: int, rng: np.random.Generator):
+def cos_boot(A: np.ndarray, Bm: np.ndarray, n_boot: int, rng: np.random.Generator):
     """Alignment of two sets of updates, (games, B, P) each, per realization then averaged
     over realizations, with bootstrap 95 % intervals resampling the games of A and of B.
 
@@ -241,7 +241,7 @@ def diagnose(
     cfg = read_config(run_dir)
     _check(cfg, games, horizon, plans)
     # the games keep their traces F for the dreams that carry them (the game is untouched)
-    base = _config(cfg, n_fut=0, n_dreams=1, dream_reset_traces=False)
+    base = capture_config(cfg, n_fut=0, n_dreams=1, dream_reset_traces=False)
     system, source = trained_system(run_dir, base)
     capture = UpdateCapture(system.agent)
     bar = _bar(games + len(plans) * (games // 2), progress)
@@ -263,7 +263,7 @@ def diagnose(
         ),
         _write_alignment(out, got.G_real, got.G_dream, G_plan, n_boot, rng),
     ]
-    paths.append(_figure(out, cfg, source))
+    paths.append(diagnose_figure(out, cfg, source))
     return paths
 
 
@@ -318,7 +318,7 @@ def _games(system: System, capture: UpdateCapture, cfg: Config, games: int, hori
         got.r_hat_sum.append(rs)
         got.r_real_sum.append(rr)
         for form, options in forms.items():
-            _dream_form(system.with_cfg(_config(cfg, n_fut=0, **options)), capture, g, res,
+            _dream_form(system.with_cfg(capture_config(cfg, n_fut=0, **options)), capture, g, res,
                         got, form, i < games // 2)  # fmt: skip
         bar.update(1)
     return got
@@ -347,7 +347,7 @@ def _dream_form(view: System, capture: UpdateCapture, g: int, res, got: _Gathere
 def _plans(system: System, capture: UpdateCapture, cfg: Config, n_fut: int, games: int, bar):
     """The policy gradients of the plans of horizon ``n_fut`` alone, over half as many fresh
     games (awake learning off)."""
-    pcfg = _config(cfg, n_fut=n_fut, n_dreams=0)
+    pcfg = capture_config(cfg, n_fut=n_fut, n_dreams=0)
     pcfg = pcfg.model_copy(update={"agent": pcfg.agent.model_copy(update={"learn_awake": False})})
     view = system.with_cfg(pcfg)
     out = []
@@ -430,7 +430,7 @@ def _write_alignment(out, G_real, G_dream, G_plan, n_boot, rng):
         kinds += [(f"dream {f}", torch.stack([g[j] for g in G_dream[f]])[:h]) for f in G_dream]
         kinds += [(f"plan n_fut={n}", torch.stack([g[j] for g in G_plan[n]])[:h]) for n in G_plan]
         for name, A in kinds:
-            c = _cos_boot(A, real[h:], n_boot, rng)
+            c = cos_boot(A, real[h:], n_boot, rng)
             rows.append(
                 {
                     "update": part,
@@ -470,7 +470,10 @@ def _read_rows(path: Path, text: tuple[str, ...], numbers: tuple[str, ...]) -> l
     return rows
 
 
-def _figure(out: Path, cfg: Config, source: str) -> Path:
+def diagnose_figure(out: Path, cfg: Config, source: str) -> Path:
+    """``out/diagnose.png`` drawn from the tables ``out/horizon.csv`` (RMS error of the model's
+    open-loop ξ against k steps, beside ξ held constant) and ``out/alignment.csv`` (cosine of
+    the mean updates G with bootstrap intervals); a damaged table is one-line RunError."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -22,7 +22,6 @@ import torch
 from . import variants
 from .checkpoints import (  # noqa: F401  (re-exported: the old names stay importable here)
     TrainingClock,
-    _digest,
     copy_exact,
     load_checkpoint,
     load_weights,
@@ -115,7 +114,7 @@ def check_sizes(cfg: Config) -> None:
 # ----------------------------------------------------------------------------- the loop
 
 
-def _rows(cfg: Config, system: System, game: int, res: GameResult, dream_ret) -> list[dict]:
+def game_rows(cfg: Config, system: System, game: int, res: GameResult, dream_ret) -> list[dict]:
     """One metrics.csv row per realization, the columns of :func:`runs.metrics_columns`: the
     run's own (realization, seed, game, interactions, dream_return), the rest the awake
     game's :class:`GameResult` fields of the same names."""
@@ -260,7 +259,7 @@ def _play_games(run: RunDir, system: System, progress, resume, on_rows, trust_pi
         for game in range(start, cfg.games):
             res, dream_ret = play_game(system, game, run)
             _check_finite(system, game)
-            rows = _rows(cfg, system, game, res, dream_ret)
+            rows = game_rows(cfg, system, game, res, dream_ret)
             run.append_metrics(rows)
             if on_rows is not None:
                 on_rows(rows)

@@ -17,7 +17,7 @@ from ..phases import ACTION, BRANCH, XI0, Carry, System, Uniforms, _u, imagine
 from ..recording import NullRecorder
 
 
-def _shifted(u: torch.Tensor | None, shift: torch.Tensor) -> torch.Tensor | None:
+def shifted(u: torch.Tensor | None, shift: torch.Tensor) -> torch.Tensor | None:
     """Per-step uniforms (S, B, N) delayed by ``shift`` (B,) steps per realization: row i of
     realization b is its own step i - shift_b (clamped at 0), so its draws do not depend on
     the other realizations' delays."""
@@ -67,7 +67,7 @@ def branch_start(system: System, game: int, k: int, carry: Carry) -> BranchStart
     n = int(L.max())
     shift = n - L  # realization b idles for the first shift_b steps
     steps = n + ph.T_branch
-    u_as, u_ms = (_shifted(x, shift) for x in system.spike_uniforms(steps, game, BRANCH, k))
+    u_as, u_ms = (shifted(x, shift) for x in system.spike_uniforms(steps, game, BRANCH, k))
     u_act = system.tensor(
         system.streams.uniform((ph.T_branch,), game, BRANCH, k, ACTION)
     ).T.contiguous()
