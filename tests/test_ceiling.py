@@ -19,7 +19,7 @@ from biodream.config import resolve
 from biodream.phases import awake
 from biodream.runs import METRICS, metrics_columns
 from biodream.training import build_system, train
-from biodream.variants.branch import branch
+from biodream.variants.emulator import Emulator
 from biodream.worlds import make_world
 
 BASE = [
@@ -114,14 +114,19 @@ def test_r_star_before_is_the_models_reward_trace():
     "extra", [[], ["phases.dream_stop_out_of_play=true", "phases.dream_baseline=0.9"]]
 )
 def test_with_the_models_dynamics_and_reward_it_is_todays_branch(extra):
-    """ceiling.rollout with both options at model is the branched dream: same Σ r̂, same update."""
+    """With both options at model no emulator runs: ceiling.rollout is the branched dream.
+    The emulator's source with neither option, stepped beside the dream on the same actions,
+    leaves it the model's dream (ξ moved by Δξ̂, r̂ credited): same Σ r̂, same update."""
     a, b = build_system(cfg_of(extra)), build_system(cfg_of(extra))
+    assert "emulator" not in a.variants
+    b.variants.active.append(Emulator(dynamics=False, reward=False))
     carry_a, carry_b = awake(a, 0).carry, awake(b, 0).carry
     for k in range(2):
-        ret_a = branch(a, 0, k, carry_a)
-        ret_b, sim = ceiling.rollout(b, 0, k, carry_b)
+        ret_a, sim_a = ceiling.rollout(a, 0, k, carry_a)
+        ret_b, sim_b = ceiling.rollout(b, 0, k, carry_b)
         np.testing.assert_array_equal(ret_a, ret_b)
-        assert not sim.any()
+        assert not sim_a.any() and sim_b.all()  # only b stepped the emulator
+    assert np.abs(ret_a).max() > 0  # r̂ ≠ 0: the reward the emulator would change is credited
     for name in ("W", "R_pi"):
         assert torch.equal(getattr(a.agent, name), getattr(b.agent, name))
     if "baseline" in a.variants:

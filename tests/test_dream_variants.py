@@ -210,12 +210,23 @@ def test_a_stopped_dream_keeps_the_evidence_before_the_stop():
     assert not torch.allclose(G_out[0], Gn_out[0])  # the stop matters
 
 
-def test_stop_out_of_play_changes_the_dream_update_only(default, tmp_path):
+def test_stop_out_of_play_changes_the_dream_update_only(default, tmp_path, monkeypatch):
+    """The tiny dreams never have Pong's ball in play (their ball_y stays near 0), so the
+    test of play is one that dream 0 of realization 0 leaves (its ball_x crosses the middle
+    of its range) and realization 1 never does: the dream runs on the same, the agent's
+    update changes where the ball left play only, the model's never."""
     _, s = default
+    x = s["dream_0"]["xi"][:, :, 0]  # ball_x (steps + 1, B) of the default run's dream 0
+    mid = (x[:, 0].min() + x[:, 0].max()) / 2
+    assert x[0, 0] < mid < x[-1, 0] and x[:, 1].max() < mid  # 0 leaves "play", 1 never
+    monkeypatch.setitem(IN_PLAY, "pong-ram", lambda xi: xi[..., 0] < mid)
     _, o = run(tmp_path, "stop", ["phases.dream_stop_out_of_play=true"])
     same(s["game_0"], o["game_0"], s["game_0"])
     same(s["dream_0"], o["dream_0"], not_end(s["dream_0"]))  # the dream runs on
-    for k in ("model.W.end", "model.R_xi.end"):
+    for k in ("agent.W.end", "agent.R_pi.end"):
+        assert not np.array_equal(s["dream_0"][k][0], o["dream_0"][k][0]), k  # the stop
+        np.testing.assert_array_equal(s["dream_0"][k][1], o["dream_0"][k][1])
+    for k in ("model.W.end", "model.R_xi.end", "model.R_r.end"):
         np.testing.assert_array_equal(s["dream_0"][k], o["dream_0"][k])
 
 
