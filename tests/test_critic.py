@@ -9,6 +9,7 @@ from safetensors.torch import load_file
 from test_dream_variants import not_end, run, same
 
 from biodream.config import ConfigError, resolve
+from biodream.neurons import readout
 from biodream.plasticity import PolicyEvidence, PolicyTrace, policy_trace_step, td_errors
 
 
@@ -25,22 +26,24 @@ def test_td_errors_bootstrap_within_segments():
 def _steps(T=7, B=2, N=5, K=3, seed=0):
     g = torch.Generator().manual_seed(seed)
     rnd = lambda *s: torch.randn(*s, generator=g, dtype=torch.float64)  # noqa: E731
-    return [(rnd(B, K), rnd(B, N), rnd(B, N), rnd(B, N), rnd(B), rnd(B)) for _ in range(T)]
+    return [(rnd(B, K), rnd(B, N), rnd(B, N), rnd(B, N), rnd(B)) for _ in range(T)]
 
 
 def test_the_critic_credits_td_errors_in_the_policy_aggregate():
     """G with a critic equals the online traces run on δ_t instead of r_t."""
     B, N, K, lam = 2, 5, 3, 0.9
     steps = _steps(B=B, N=N, K=K)
-    ev = PolicyEvidence(B, N, K, 10, lam, True, "cpu", torch.float64, critic=True)
-    for delta, post, e, s_bar, r, v in steps:
-        ev.add(delta, post, e, s_bar, r, v)
+    R_V = torch.randn(B, 1, N, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    value = lambda s_bar: readout(R_V, s_bar).reshape(B)  # noqa: E731  V = R^V s̄
+    ev = PolicyEvidence(B, N, K, 10, lam, True, "cpu", torch.float64, value=value)
+    for delta, post, e, s_bar, r in steps:
+        ev.add(delta, post, e, s_bar, r)
     r = torch.stack([s[4] for s in steps])
-    v = torch.stack([s[5] for s in steps])
+    v = torch.stack([(R_V[:, 0] * s[3]).sum(-1) for s in steps])
     d = td_errors(r, v)
     z, zo = torch.zeros(B, N, N, dtype=torch.float64), torch.zeros(B, K, N, dtype=torch.float64)
     tr = PolicyTrace(z, zo, z.clone(), zo.clone())
-    for t, (delta, post, e, s_bar, _, _) in enumerate(steps):
+    for t, (delta, post, e, s_bar, _) in enumerate(steps):
         tr = policy_trace_step(tr, delta, post, e, s_bar, d[t], lam)
     G_rec, G_out = ev.total()
     torch.testing.assert_close(G_rec, tr.G_rec, rtol=1e-12, atol=1e-12)
@@ -48,7 +51,7 @@ def test_the_critic_credits_td_errors_in_the_policy_aggregate():
     # TD(λ_V) forward view: Σ_t δ_t z_t, z_t = Σ_{t' ≤ t} λ_V^{t-t'} s̄_{t'}
     lam_V, zt = 0.7, torch.zeros(B, N, dtype=torch.float64)
     want = torch.zeros(B, N, dtype=torch.float64)
-    for t, (*_, s_bar, _, _) in enumerate(steps):
+    for t, (*_, s_bar, _) in enumerate(steps):
         zt = lam_V * zt + s_bar
         want += d[t].unsqueeze(-1) * zt
     torch.testing.assert_close(ev.value_gradient(lam_V)[:, 0], want, rtol=1e-12, atol=1e-12)

@@ -371,9 +371,9 @@ def test_replay_updates_apply_the_games_own_evidence_again(tmp_path):
     seen = []
     real_update = plain.agent.update
 
-    def keep(G_rec, G_out, mask=None, dream=False):
+    def keep(G_rec, G_out, mask=None, opt=None):
         seen.append((G_rec.clone(), G_out.clone()))
-        real_update(G_rec, G_out, mask=mask, dream=dream)
+        real_update(G_rec, G_out, mask=mask, opt=opt)
 
     plain.agent.update = keep
     res_p, ret_p = training.play_game(plain, 0)
@@ -383,7 +383,7 @@ def test_replay_updates_apply_the_games_own_evidence_again(tmp_path):
     assert len(seen) == 1
     plain.agent.update = real_update
     for _ in range(2):
-        plain.agent.update(*seen[0], dream=True)
+        plain.agent.update(*seen[0], opt=plain.variants.optimizer(dream=True))
     for k in ("W", "R_pi"):
         a, b = getattr(plain.agent, k), getattr(replayed.agent, k)
         torch.testing.assert_close(a, b, rtol=0, atol=0)

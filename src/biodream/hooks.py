@@ -15,6 +15,10 @@ The hooks:
 - ``source(system, start, carry)``: what moves ξ and gives the reward in a branched dream;
 - ``more_dreams`` and ``dream_more(system, game, carry, result, ret)``: dreams after a
   game's own;
+- ``has_value`` and ``value(s_bar)``: a value V(s̄) whose TD error the evidence credits
+  instead of the reward;
+- ``optimizer(dream)``: the Adam state an agent update steps (``dream``: a dream's or a
+  replay's), or None (the agent's own);
 - ``tensors()``, ``load_tensors(t)``: the variant's state in a checkpoint.
 """
 
@@ -68,6 +72,19 @@ class Variant:
         """The variant's dreams after game ``game`` (learning on); adds their Σ r to ``ret``
         (B,) in place, one dream at a time."""
         raise NotImplementedError
+
+    has_value = False
+    """Whether the variant gives the evidence a value (:meth:`value`)."""
+
+    def value(self, s_bar: torch.Tensor) -> torch.Tensor:
+        """V(s̄) (B,) of the agent's s̄ (B, N) at a step: the evidence credits the TD error
+        δ_t = r_t + V_t+1 - V_t instead of r_t (:meth:`PolicyEvidence.credit`)."""
+        raise NotImplementedError
+
+    def optimizer(self, dream: bool) -> Any:
+        """The Adam state of the agent's W^A and R^π that an update steps (``dream``: a
+        dream's or a replay's update), or None: the agent's own."""
+        return None
 
     def tensors(self) -> dict[str, torch.Tensor]:
         """The state a checkpoint must carry (names are part of the checkpoint format)."""
@@ -134,6 +151,21 @@ class Variants:
         for v in self.active:
             if v.more_dreams:
                 v.dream_more(system, game, carry, result, ret)
+
+    @property
+    def has_value(self) -> bool:
+        return any(v.has_value for v in self.active)
+
+    def value(self, s_bar: torch.Tensor) -> torch.Tensor:
+        """The first variant's value that has one."""
+        return next(v for v in self.active if v.has_value).value(s_bar)
+
+    def optimizer(self, dream: bool) -> Any:
+        for v in self.active:
+            opt = v.optimizer(dream)
+            if opt is not None:
+                return opt
+        return None
 
     def tensors(self) -> dict[str, torch.Tensor]:
         out: dict[str, torch.Tensor] = {}

@@ -8,7 +8,7 @@ update (an ended episode, a frozen model) without touching the others.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -247,12 +247,6 @@ class Agent(SpikingModule):
         self.R_pi = self._t(init_normal(rngs, (K, c.N), c.R_pi_std))
         params = {"W": (self.W, c.lr_W), "R_pi": (self.R_pi, c.lr_R_pi)}
         self.opt = BatchedAdam(params, adam)
-        self.dream_opt: BatchedAdam | None = None
-        """The Adam state of dream updates where a variant gives them their own (same W, R^π,
-        own moments; :mod:`biodream.variants.dream_adam`); None: ``opt``."""
-        self.value_of: Callable[[torch.Tensor], torch.Tensor] | None = None
-        """A variant's value V(s̄) (B,) that the evidence keeps per step
-        (:mod:`biodream.variants.critic`); None: no value."""
         self.pi = torch.full((self.B, K), 1.0 / K, device=device, dtype=dtype)
         self.sparse = _sparse(c.kernel, device, c.N)
 
@@ -291,21 +285,15 @@ class Agent(SpikingModule):
         if live is not None:
             m = live.to(delta.dtype).unsqueeze(-1)
             delta, post = delta * m, post * m
-        ev.add(
-            delta,
-            post,
-            st.e,
-            st.s_bar,
-            r,
-            None if self.value_of is None else self.value_of(st.s_bar),
-        )
+        ev.add(delta, post, st.e, st.s_bar, r)
 
     def update(
-        self, G_rec: torch.Tensor, G_out: torch.Tensor, mask=None, dream: bool = False
+        self, G_rec: torch.Tensor, G_out: torch.Tensor, mask=None, opt: BatchedAdam | None = None
     ) -> None:
         """End of an episode: Adam ascent on W^A (G_rec) and R^π (G_out); R^π += α_rout G_out.
-        ``dream``: a dream's update, on ``dream_opt`` where a variant set one."""
-        opt = self.dream_opt if dream and self.dream_opt is not None else self.opt
+        ``opt``: the Adam state of the same W^A and R^π that this update steps (a variant's,
+        hook ``optimizer``); None: the agent's own."""
+        opt = self.opt if opt is None else opt
         opt.grads["W"].copy_(G_rec)
         self._zero_diag(opt.grads["W"])
         opt.grads["R_pi"].copy_(G_out)
@@ -315,11 +303,12 @@ class Agent(SpikingModule):
             g = G_out if mask is None else G_out * mask.view(-1, 1, 1).to(G_out.dtype)
             self.R_pi.add_(g, alpha=self.c.alpha_rout)
 
-    def update_on_nothing(self, mask=None, dream: bool = False) -> None:
+    def update_on_nothing(self, mask=None, opt: BatchedAdam | None = None) -> None:
         """The update of an episode without evidence, G = 0 (``agent.update_every_episode``,
         SPEC §6b.1): Adam's t advances, m ← β1 m, v ← β2 v, and the weights move by
-        lr·m̂/(√v̂+ε), the momentum of earlier updates; the α_rout step adds 0."""
-        opt = self.dream_opt if dream and self.dream_opt is not None else self.opt
+        lr·m̂/(√v̂+ε), the momentum of earlier updates; the α_rout step adds 0. ``opt`` as
+        in :meth:`update`."""
+        opt = self.opt if opt is None else opt
         opt.grads["W"].zero_()
         opt.grads["R_pi"].zero_()
         opt.step(mask)
@@ -336,10 +325,10 @@ class UpdateCapture:
         setattr(agent, "update", self.update)  # noqa: B010
         setattr(agent, "update_on_nothing", self.update_on_nothing)  # noqa: B010
 
-    def update(self, G_rec: torch.Tensor, G_out: torch.Tensor, mask=None, dream=False) -> None:
+    def update(self, G_rec: torch.Tensor, G_out: torch.Tensor, mask=None, opt=None) -> None:
         self.G.append((G_rec.clone(), G_out.clone()))
 
-    def update_on_nothing(self, mask=None, dream: bool = False) -> None:
+    def update_on_nothing(self, mask=None, opt=None) -> None:
         pass
 
 

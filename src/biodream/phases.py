@@ -440,7 +440,8 @@ def dream(
     traj, ret = imagine(system, xi0, ph.T_dream, ev, u, rec, dreaming=True)
     F = F0 if ev is None else _dream_update(system, ev, F0)
     if ev is None and cfg.agent.update_every_episode:
-        system.agent.update_on_nothing(mask=system.variants.dream_mask(), dream=True)
+        hooks = system.variants
+        system.agent.update_on_nothing(mask=hooks.dream_mask(), opt=hooks.optimizer(dream=True))
     rec.final(system, traj[:, -1])
     rec.weights(system, suffix=".end")
     return Dreamt(ret.cpu().numpy(), env_steps, F)
@@ -457,5 +458,5 @@ def _dream_update(system: System, ev: PolicyEvidence, F0):
         if mask is not None and F0 is not None:  # gated off: F stays
             m = mask.view(-1, 1, 1)
             F = (torch.where(m, F[0], F0[0]), torch.where(m, F[1], F0[1]))
-    system.agent.update(*ev.total(), mask=mask, dream=True)
+    system.agent.update(*ev.total(), mask=mask, opt=system.variants.optimizer(dream=True))
     return F

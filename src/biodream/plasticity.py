@@ -190,15 +190,18 @@ class PolicyEvidence:
     ``carry_in(F_0)`` starts the first trace from F_0 instead of 0 (a dream that inherits the
     game's traces, SPEC §6a.2): F_t = λ^{t+1} F_0 + Σ_{t' ≤ t} λ^{t-t'} outer(post, pre), so
     the first trace adds (Σ_t λ^{t+1} r_t) F_0 to G. ``traces()`` is F after the last step.
+
+    ``value`` (re-ordered form only): V(s̄) → (B,), kept at each step; each step then credits
+    the TD error δ_t = r_t + V_t+1 - V_t instead of r_t (:meth:`credit`).
     """
 
-    def __init__(self, B, N, K, capacity, lam, fast, device, dtype, critic: bool = False):
+    def __init__(self, B, N, K, capacity, lam, fast, device, dtype, value=None):
         self.B, self.N, self.K, self.lam, self.fast = B, N, K, lam, fast
-        self.capacity, self.critic = capacity, critic
+        self.capacity, self.value = capacity, value
         kw = {"device": device, "dtype": dtype}
-        if critic and not fast:
-            raise ValueError("a critic's credit δ_t needs the re-ordered form (fast=True)")
-        self.v = torch.zeros(capacity, B, **kw) if critic else None
+        if value is not None and not fast:
+            raise ValueError("a value's credit δ_t needs the re-ordered form (fast=True)")
+        self.v = torch.zeros(capacity, B, **kw) if value is not None else None
         if fast:
             self.post = torch.zeros(capacity, B, N, **kw)
             self.pre = torch.zeros(capacity, B, N, **kw)
@@ -262,15 +265,15 @@ class PolicyEvidence:
             F_out = F_out + self.lam**n * self.F0[1]
         return F_rec, F_out
 
-    def add(self, delta, post, e, s_bar, r, v=None) -> None:
+    def add(self, delta, post, e, s_bar, r) -> None:
         """One agent step: δ (B, K), post = (R^πᵀ δ) ⊙ p (B, N), e, s̄ (B, N), reward r (B,);
-        ``v`` (B,): the critic's V_t (with ``critic=True``)."""
+        with a ``value``, V_t = value(s̄) is kept for the TD error."""
         if self.fast:
             if self.n >= self.capacity:
                 raise RuntimeError("PolicyEvidence capacity exceeded")
             i = self.n
             if self.v is not None:
-                self.v[i] = v
+                self.v[i] = self.value(s_bar)
             self.post[i], self.pre[i], self.delta[i], self.s_bar[i], self.r[i] = (
                 post,
                 e,
@@ -283,7 +286,7 @@ class PolicyEvidence:
             self.trace = policy_trace_step(self.trace, delta, post, e, s_bar, r, self.lam)
 
     def credit(self) -> torch.Tensor:
-        """What each step credits (n, B): its reward r_t, or with a critic the TD error
+        """What each step credits (n, B): its reward r_t, or with a value the TD error
         δ_t = r_t + V_{t+1} - V_t (:func:`td_errors`, per segment)."""
         r = self.r[: self.n]
         return r if self.v is None else td_errors(r, self.v[: self.n], self.seg_end[: self.n])

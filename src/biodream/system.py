@@ -148,6 +148,8 @@ class System:
         return tuple(out)
 
     def evidence(self, capacity: int) -> PolicyEvidence:
+        """Empty policy evidence for ``capacity`` agent steps, with the variants' value V(s̄)
+        where one gives it (hook ``value``)."""
         a = self.cfg.agent
         return PolicyEvidence(
             self.B,
@@ -158,7 +160,7 @@ class System:
             self.cfg.agent_fast,
             self.device,
             self.dtype,
-            critic=a.critic,
+            value=self.variants.value if self.variants.has_value else None,
         )
 
     def reset_worlds(self) -> torch.Tensor:

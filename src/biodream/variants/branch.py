@@ -123,7 +123,8 @@ def branch(
     if trace is not None:
         trace["start"] = st.j
     if ev is not None:
-        system.agent.update(*ev.total(), mask=system.variants.dream_mask(), dream=True)
+        hooks = system.variants
+        system.agent.update(*ev.total(), mask=hooks.dream_mask(), opt=hooks.optimizer(dream=True))
     return ret.cpu().numpy()
 
 

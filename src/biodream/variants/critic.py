@@ -25,11 +25,12 @@ class Critic(Variant):
         self.R_V = self.R_V.to(system.device).contiguous()
         self.opt = BatchedAdam({"R_V": (self.R_V, c.lr_V)}, system.cfg.adam)
         self.B, self.lam_V = B, c.lam_V
-        system.agent.value_of = self.value
 
     def value(self, s_bar: torch.Tensor) -> torch.Tensor:
-        """V = R^V s̄ (B,)."""
+        """V = R^V s̄ (B,): the evidence credits the TD error δ_t = r_t + V_t+1 - V_t."""
         return readout(self.R_V, s_bar).reshape(self.B)
+
+    has_value = True
 
     def wants_evidence(self, on: bool) -> bool:
         return True

@@ -18,7 +18,9 @@ class DreamAdam(Variant):
         agent, c = system.agent, system.cfg.agent
         params = {"W": (agent.W, c.lr_W), "R_pi": (agent.R_pi, c.lr_R_pi)}
         self.opt = BatchedAdam(params, system.cfg.adam)
-        agent.dream_opt = self.opt
+
+    def optimizer(self, dream: bool) -> BatchedAdam | None:
+        return self.opt if dream else None
 
     def tensors(self) -> dict[str, torch.Tensor]:
         return {PREFIX + k: v for k, v in self.opt.state_tensors().items()}

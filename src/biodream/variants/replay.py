@@ -19,9 +19,9 @@ class Replay(Variant):
     def after_game(self, system, ev, result, on: bool) -> None:
         if not on or ev is None:
             return
-        G = ev.total()
+        G, opt = ev.total(), system.variants.optimizer(dream=True)
         for _ in range(self.n):
-            system.agent.update(*G, dream=True)
+            system.agent.update(*G, opt=opt)
 
 
 def make(system) -> Replay | None:
