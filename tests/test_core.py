@@ -336,7 +336,7 @@ def test_every_tensor_on_the_configured_device_and_dtype(dtype):
     tensors |= {f"model.state.{k}": v for k, v in sys.model.state._asdict().items()}
     tensors |= {f"agent.{k}": v for k, v in sys.agent.state_tensors().items() if "step" not in k}
     tensors |= {f"model.{k}": v for k, v in sys.model.state_tensors().items() if "step" not in k}
-    tensors |= {"xi_min": sys.xi_min, "xi_max": sys.xi_max}
+    tensors |= {"xi_min": sys.xi_range.min, "xi_max": sys.xi_range.max}
     for name, t in tensors.items():
         assert t.device == torch.device(cfg.device), name
         assert t.dtype == want, (name, t.dtype)

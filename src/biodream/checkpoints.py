@@ -63,7 +63,8 @@ def save_checkpoint(run: RunDir, system: System, games_done: int) -> None:
             t[f"{mod_name}.{n}"] = getattr(mod, n)
         for k, v in mod.state_tensors().items():
             t[f"{mod_name}.{k}"] = v
-    t["xi_min"], t["xi_max"], t["xi_start"] = system.xi_min, system.xi_max, system.xi_start
+    xr = system.xi_range
+    t["xi_min"], t["xi_max"], t["xi_start"] = xr.min, xr.max, xr.start
     t["interactions"] = torch.as_tensor(system.interactions)
     t.update(system.variants.tensors())  # the variants' state (none when they are off)
     exact = system.exact_world  # False once a world restarted from its seed
@@ -136,8 +137,8 @@ def load_checkpoint(run: RunDir, system: System, trust_pickle: bool = False) -> 
             mod.load_state_tensors(
                 {k[len(prefix) :]: v for k, v in t.items() if k.startswith(prefix)}
             )
-        for name in ("xi_min", "xi_max", "xi_start"):
-            copy_exact(getattr(system, name), t[name], name)
+        for name in ("min", "max", "start"):
+            copy_exact(getattr(system.xi_range, name), t[f"xi_{name}"], f"xi_{name}")
         system.interactions = t["interactions"].numpy().astype(np.int64).copy()
         system.variants.load_tensors(t)
         system.exact_world = meta.get("exact_world") == "True"
@@ -224,7 +225,7 @@ def save_weights(run: RunDir, system: System) -> None:
     for mod_name, names in STATE_TENSORS.items():
         for n in names:
             t[f"{mod_name}.{n}"] = getattr(getattr(system, mod_name), n)
-    t["xi_min"], t["xi_max"] = system.xi_min, system.xi_max  # the range dreams start in
+    t["xi_min"], t["xi_max"] = system.xi_range.min, system.xi_range.max  # where dreams start
     atomic_save_tensors(run.path / "weights.safetensors", t, root=run.path)
 
 

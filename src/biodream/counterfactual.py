@@ -148,7 +148,7 @@ def _rollouts(system: System, game: int, j: int, xi0, states, snap, H: int, K: i
     """For each action a, H steps from the real ξ_t in the emulator and in the model (the
     first step's action forced to a, the others sampled with the same uniforms)."""
     agent, model = system.agent, system.model
-    lo, hi = system.clip_range()
+    lo, hi = system.xi_range.clip()
     u_act = system.tensor(system.streams.uniform((H,), game, COUNTERFACTUAL, j, ACTION)).T
     u_as, u_ms = system.spike_uniforms(H, game, COUNTERFACTUAL, j)
     B = system.B

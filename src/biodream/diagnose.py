@@ -141,7 +141,7 @@ def _branches(
     Returns errors (n_branches, horizon, B, D), persistence errors (same), Σ r̂ and the real
     Σ r over each branch (n_branches, B)."""
     model, n0 = system.model, system.cfg.phases.T_startup
-    lo, hi = system.clip_range()
+    lo, hi = system.xi_range.clip()
     model.reset()
     T = action.shape[0]
     starts = [t for t in range(n0, T - horizon + 1) if (t - n0) % every == 0]

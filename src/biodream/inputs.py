@@ -10,10 +10,13 @@ so the networks' input has D·P entries, ordered k-major (the P units of ξ_0 fi
 model still predicts Δξ (D values); only what the networks read changes. The DYNAP-SE
 follow-up's place cells (issue 26 §2) move the centres (c_j = lo + j (hi - lo)/(P - 1)),
 scale the peak (x ← g x) and quantize to its spike generators' rate levels (x ← q⌊x/q⌋).
+:class:`XiRange` is what the realizations have seen of ξ awake (where dreams are kept and
+start).
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 CODES = ("scaled", "population")
@@ -73,3 +76,46 @@ class InputCode:
         if self.c is None:
             return x
         return population(x, self.c, self.width, self.gain, self.quantum)
+
+    @classmethod
+    def of_world(cls, spec, c, dtype: torch.dtype, device) -> InputCode:
+        """For a world's :class:`~biodream.worlds.base.WorldSpec` (its ``xi_offset``,
+        ``xi_scale``) and a :class:`biodream.config.InputConfig`."""
+        offset, scale = (
+            torch.as_tensor(np.asarray(v, float), dtype=dtype).to(device)
+            for v in (spec.xi_offset, spec.xi_scale)
+        )
+        return cls.from_config(offset, scale, c)
+
+
+class XiRange:
+    """What B realizations have seen of ξ awake (B, D) each: the range ``min`` .. ``max``
+    (random dream starts are drawn in it) and ``start``, ξ_0 of the last awake game. Dreamed
+    ξ is kept in the world's valid range ``spec.xi_low`` .. ``xi_high``, else in the range
+    observed (:meth:`clip`)."""
+
+    def __init__(self, spec, B: int, dtype: torch.dtype, device):
+        D = spec.dim
+        big = torch.full((B, D), float("inf"), dtype=dtype, device=device)
+        self.min, self.max = big.clone(), -big
+        self.start = torch.zeros(B, D, dtype=dtype, device=device)
+        self.valid = None
+        if spec.xi_low is not None:
+            lo, hi = (
+                torch.as_tensor(np.asarray(v), dtype=dtype).to(device).expand(B, -1)
+                for v in (spec.xi_low, spec.xi_high)
+            )
+            self.valid = (lo, hi)
+
+    def observe(self, xi: torch.Tensor, live: torch.Tensor) -> None:
+        """min ← min(min, ξ), max ← max(max, ξ) where ``live`` (B,) bool."""
+        torch.minimum(self.min, torch.where(live[:, None], xi, self.min), out=self.min)
+        torch.maximum(self.max, torch.where(live[:, None], xi, self.max), out=self.max)
+
+    def clip(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Where dreamed ξ is kept: the world's valid range, else the range observed awake."""
+        return self.valid if self.valid is not None else (self.min, self.max)
+
+    def draw(self, u: torch.Tensor) -> torch.Tensor:
+        """ξ = min + u (max - min) for uniforms u (B, D): a random start in the range seen."""
+        return self.min + u * (self.max - self.min)

@@ -279,7 +279,7 @@ class ModelWorld:
     a step credits, ``counters`` the rules of which steps count that the source adds."""
 
     def __init__(self, system: System, clip: bool = True):
-        self.lo, self.hi = system.clip_range()
+        self.lo, self.hi = system.xi_range.clip()
         self.clip = clip
 
     def counters(self) -> list:
@@ -379,10 +379,10 @@ def _imagined_start(
     (``start``); both networks warm up T_warmup NOOP steps on ξ_0 without learning."""
     ph = system.cfg.phases
     if ph.dream_init == "start":
-        xi0 = system.xi_start.clone()
+        xi0 = system.xi_range.start.clone()
     else:
         u = system.tensor(system.streams.uniform((system.spec.dim,), game, DREAM, k, XI0))
-        xi0 = system.xi_min + u * (system.xi_max - system.xi_min)
+        xi0 = system.xi_range.draw(u)
     noop = torch.zeros(system.B, dtype=torch.long, device=system.device)
     xi_in0 = system.xi_in(xi0)
     zero = torch.zeros(system.B, dtype=system.dtype, device=system.device)

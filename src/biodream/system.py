@@ -13,7 +13,7 @@ import torch
 
 from .config import Config
 from .hooks import Variants
-from .inputs import InputCode, n_inputs
+from .inputs import InputCode, XiRange, n_inputs
 from .networks import Agent, Transition, WorldModel
 from .plasticity import PolicyEvidence
 from .worlds.base import World, WorldSpec, step_all
@@ -62,9 +62,8 @@ class System:
     device: torch.device
     dtype: torch.dtype
     interactions: np.ndarray  # (B,) agent steps in the real world
-    xi_min: torch.Tensor  # (B, D) range of ξ observed awake
-    xi_max: torch.Tensor
-    xi_start: torch.Tensor  # (B, D) ξ_0 of the last awake game
+    xi_range: XiRange
+    """What the realizations have seen of ξ awake: its range and the last game's ξ_0."""
     exact_world: bool = True
     """False once a resumed world could not be restored and restarted from its seed."""
     variants: Variants = field(default_factory=Variants)
@@ -84,7 +83,6 @@ class System:
             cfg.model, cfg.adam, D, K, streams.rngs(INIT, 1), device, dtype, n_in=n_in,
             in_rngs=shared.rngs(INIT, 1) if shared else None,
         )  # fmt: skip
-        big = torch.full((B, D), float("inf"), dtype=dtype, device=device)
         return cls(
             cfg,
             spec,
@@ -95,9 +93,7 @@ class System:
             device,
             dtype,
             interactions=np.zeros(B, np.int64),
-            xi_min=big.clone(),
-            xi_max=-big,
-            xi_start=torch.zeros(B, D, dtype=dtype, device=device),
+            xi_range=XiRange(spec, B, dtype, device),
         )
 
     # -- small helpers -------------------------------------------------------------
@@ -114,9 +110,7 @@ class System:
         return self.input_code(xi)
 
     def __post_init__(self):
-        c = self.cfg.inputs
-        offset, scale = self.tensor(self.spec.xi_offset), self.tensor(self.spec.xi_scale)
-        self.input_code = InputCode.from_config(offset, scale, c)
+        self.input_code = InputCode.of_world(self.spec, self.cfg.inputs, self.dtype, self.device)
         self.delta_clip = (
             self.cfg.model.delta_clip
             if self.cfg.model.delta_clip is not None
@@ -127,14 +121,6 @@ class System:
         """The same worlds, networks, streams, variants and ξ range (shared, not copied)
         under another config: what ``biodream diagnose`` runs its dream forms and plans on."""
         return dataclasses.replace(self, cfg=cfg)
-
-    def clip_range(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Where dreamed ξ is kept: the world's valid range, else the range observed awake."""
-        if self.spec.xi_low is not None:
-            return self.tensor(self.spec.xi_low).expand(self.B, -1), self.tensor(
-                self.spec.xi_high
-            ).expand(self.B, -1)
-        return self.xi_min, self.xi_max
 
     def spike_uniforms(self, steps: int, *key: int) -> tuple[torch.Tensor | None, ...]:
         """Per-step uniforms (steps, B, N) for stochastic agent and model spikes, else None."""
@@ -165,13 +151,13 @@ class System:
 
     def reset_worlds(self) -> torch.Tensor:
         """Start a real game: every world reset (then ``phases.reset_noops`` NOOP steps in
-        all, counting the world's own), ξ_0 (B, D) kept as ``xi_start``."""
+        all, counting the world's own), ξ_0 (B, D) kept as ``xi_range.start``."""
         x = np.stack([w.reset() for w in self.worlds])
         n = self.cfg.phases.reset_noops
         for _ in range(0 if n is None else n - getattr(self.worlds[0], "reset_noops", 0)):
             x = np.stack([xb for xb, _, _ in step_all(self.worlds, [0] * self.B)])
         xi = self.tensor(x)
-        self.xi_start.copy_(xi)
+        self.xi_range.start.copy_(xi)
         return xi
 
     def step_worlds(
@@ -191,8 +177,7 @@ class System:
             run, step_all([self.worlds[b] for b in run], a_np[run].tolist()), strict=True
         ):
             nxt[b], r_np[b], alive[b] = x, r, not done
-        torch.minimum(self.xi_min, torch.where(live[:, None], xi, self.xi_min), out=self.xi_min)
-        torch.maximum(self.xi_max, torch.where(live[:, None], xi, self.xi_max), out=self.xi_max)
+        self.xi_range.observe(xi, live)
         learn, frozen = live.clone(), self.cfg.model.freeze_after
         if frozen is not None:
             learn &= torch.as_tensor(self.interactions < frozen, device=self.device)

@@ -62,8 +62,8 @@ def trained_system(run_dir: Path, cfg: Config, first: int = 0) -> tuple[System, 
                 key = f"{mod_name}.{n}"
                 copy_exact(getattr(getattr(system, mod_name), n), tensors[key][sl], key)
         if "xi_min" in tensors:
-            copy_exact(system.xi_min, tensors["xi_min"][sl], "xi_min")
-            copy_exact(system.xi_max, tensors["xi_max"][sl], "xi_max")
+            copy_exact(system.xi_range.min, tensors["xi_min"][sl], "xi_min")
+            copy_exact(system.xi_range.max, tensors["xi_max"][sl], "xi_max")
     except (KeyError, RuntimeError, ValueError) as err:
         raise RunError(f"{run_dir}/{source}: weights do not match its config ({err})") from None
     return system, source

@@ -104,12 +104,8 @@ class DreamEnv(gym.Env):
         self.action_space = gym.spaces.Discrete(spec.n_actions)
         self.start_state = None if start_state is None else self._check_xi(start_state)
         self._dtype = model.dtype
-        offset, scale = (
-            torch.as_tensor(np.asarray(v, float), dtype=model.dtype).to(model.device)
-            for v in (spec.xi_offset, spec.xi_scale)
-        )
         c = cfg.inputs
-        self.input_code = InputCode.from_config(offset, scale, c)
+        self.input_code = InputCode.of_world(spec, c, model.dtype, model.device)
         if c.code == "population":
             k = n_inputs(spec.dim, c.code, c.units)
             lo_in, hi_in = np.zeros(k), np.ones(k)
