@@ -58,11 +58,16 @@ def records(text: str) -> list[int]:
     return games
 
 
-def nonneg(text: str) -> int:
+def _number(text: str, convert: Callable[[str], Any], what: str) -> Any:
+    """``convert(text)``, or the one-line argparse error "expected <what> (got 'text')"."""
     try:
-        v = int(text)
+        return convert(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer (got {text!r})") from None
+        raise argparse.ArgumentTypeError(f"expected {what} (got {text!r})") from None
+
+
+def nonneg(text: str) -> int:
+    v = _number(text, int, "an integer")
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0 (got {v})")
     return v
@@ -76,10 +81,7 @@ def positive(text: str) -> int:
 
 
 def positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number (got {text!r})") from None
+    v = _number(text, float, "a number")
     if not v > 0:
         raise argparse.ArgumentTypeError(f"must be > 0 (got {text})")
     return v
@@ -267,6 +269,20 @@ def add_condition_options(p: argparse.ArgumentParser, *, world: bool = True) -> 
     p.add_argument(
         "--threads", type=positive, default=None, help="torch CPU threads (default: 1 per process)"
     )
+
+
+def add_run_options(p: argparse.ArgumentParser, progress: str, *, world: bool = True) -> None:
+    """What every training command's options end with: ``--no-progress`` (its help
+    ``progress``), ``--tensorboard`` and the condition options."""
+    p.add_argument("--no-progress", action="store_true", help=progress)
+    add_tensorboard_option(p)
+    add_condition_options(p, world=world)
+
+
+def check_device_option(a: argparse.Namespace) -> None:
+    """``--device``, where given, is one this machine has (one-line error)."""
+    if a.device:
+        check_device(C.resolve(device=a.device))
 
 
 def add_backend_options(p: argparse.ArgumentParser) -> None:

@@ -6,12 +6,10 @@ import argparse
 import time
 from pathlib import Path
 
-from .. import config as C
 from .common import (
     add_backend_options,
-    add_condition_options,
-    add_tensorboard_option,
-    check_device,
+    add_run_options,
+    check_device_option,
     command,
     n_jobs,
     name_list,
@@ -95,9 +93,7 @@ def add_parser(sub) -> None:
     )
     r.add_argument("--json", action="store_true", help="with --status: print it as JSON")
     add_backend_options(r)
-    r.add_argument("--no-progress", action="store_true", help="no progress bars")
-    add_tensorboard_option(r)
-    add_condition_options(r, world=False)
+    add_run_options(r, "no progress bars", world=False)
 
 
 def run(a: argparse.Namespace) -> int:
@@ -113,8 +109,7 @@ def run(a: argparse.Namespace) -> int:
     if not panels:
         raise ExperimentError("--only/--skip left no condition to run")
     set_threads(a.threads)
-    if a.device:
-        check_device(C.resolve(device=a.device))
+    check_device_option(a)
     extra = list(a.overrides)
     if a.seed is not None:
         extra.append(f"seed={a.seed}")

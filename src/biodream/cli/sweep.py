@@ -10,10 +10,9 @@ from .. import config as C
 from .common import (
     UserError,
     add_backend_options,
-    add_condition_options,
     add_config_flags,
-    add_tensorboard_option,
-    check_device,
+    add_run_options,
+    check_device_option,
     command,
     n_jobs,
     set_threads,
@@ -42,9 +41,7 @@ def add_parser(sub) -> None:
     add_config_flags(w, "--realizations", "--games")
     w.add_argument("--out", default="runs/sweep", help="directory of the sweep's runs")
     add_backend_options(w)
-    w.add_argument("--no-progress", action="store_true", help="no progress bars")
-    add_tensorboard_option(w)
-    add_condition_options(w)
+    add_run_options(w, "no progress bars")
 
 
 def run(a: argparse.Namespace) -> int:
@@ -55,8 +52,7 @@ def run(a: argparse.Namespace) -> int:
     set_threads(a.threads)
     if a.world and a.world not in WORLDS and not a.world.startswith("gym:"):
         raise UserError(f"unknown world {a.world!r} (valid: {', '.join(WORLDS)})")
-    if a.device:
-        check_device(C.resolve(device=a.device))
+    check_device_option(a)
     t0 = time.time()
     table = run_sweep(
         grid,

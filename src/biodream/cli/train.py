@@ -12,9 +12,8 @@ from .common import (
     CONFIG_FLAGS,
     SHARED_FLAGS,
     UserError,
-    add_condition_options,
     add_config_flags,
-    add_tensorboard_option,
+    add_run_options,
     check_device,
     command,
     condition_fields,
@@ -46,9 +45,7 @@ def add_parser(sub) -> None:
         help="save and load Gymnasium env states that only pickle can hold (loading a "
         "pickle runs its code: only for run directories you made yourself)",
     )
-    t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_tensorboard_option(t)
-    add_condition_options(t)
+    add_run_options(t, "no progress bar")
 
 
 def _resume_config(a: argparse.Namespace, run_dir: Path) -> C.Config:
