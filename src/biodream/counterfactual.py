@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .diagnose import _config
+from .diagnose import capture_config
 from .networks import UpdateCapture
 from .phases import ACTION, Carry, System, _u, awake
 from .runs import RunError, read_config
@@ -69,7 +69,7 @@ def counterfactual(
     if every < 1 or games < 1:
         raise RunError("diagnose --counterfactual: --games and --every must be at least 1")
     # one branched dream of the emulator: the awake game keeps its inputs and emulator states
-    base = _config(
+    base = capture_config(
         cfg, n_fut=0, n_dreams=0, dream_branch=1, branch_dynamics="emulator",
         branch_reward="model",
     )  # fmt: skip
@@ -148,7 +148,7 @@ def _rollouts(system: System, game: int, j: int, xi0, states, snap, H: int, K: i
     """For each action a, H steps from the real ξ_t in the emulator and in the model (the
     first step's action forced to a, the others sampled with the same uniforms)."""
     agent, model = system.agent, system.model
-    lo, hi = system.clip_range()
+    lo, hi = system.xi_range.clip()
     u_act = system.tensor(system.streams.uniform((H,), game, COUNTERFACTUAL, j, ACTION)).T
     u_as, u_ms = system.spike_uniforms(H, game, COUNTERFACTUAL, j)
     B = system.B

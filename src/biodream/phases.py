@@ -279,7 +279,7 @@ class ModelWorld:
     a step credits, ``counters`` the rules of which steps count that the source adds."""
 
     def __init__(self, system: System, clip: bool = True):
-        self.lo, self.hi = system.clip_range()
+        self.lo, self.hi = system.xi_range.clip()
         self.clip = clip
 
     def counters(self) -> list:
@@ -379,10 +379,10 @@ def _imagined_start(
     (``start``); both networks warm up T_warmup NOOP steps on ξ_0 without learning."""
     ph = system.cfg.phases
     if ph.dream_init == "start":
-        xi0 = system.xi_start.clone()
+        xi0 = system.xi_range.start.clone()
     else:
         u = system.tensor(system.streams.uniform((system.spec.dim,), game, DREAM, k, XI0))
-        xi0 = system.xi_min + u * (system.xi_max - system.xi_min)
+        xi0 = system.xi_range.draw(u)
     noop = torch.zeros(system.B, dtype=torch.long, device=system.device)
     xi_in0 = system.xi_in(xi0)
     zero = torch.zeros(system.B, dtype=system.dtype, device=system.device)
@@ -440,7 +440,8 @@ def dream(
     traj, ret = imagine(system, xi0, ph.T_dream, ev, u, rec, dreaming=True)
     F = F0 if ev is None else _dream_update(system, ev, F0)
     if ev is None and cfg.agent.update_every_episode:
-        system.agent.update_on_nothing(mask=system.variants.dream_mask(), dream=True)
+        hooks = system.variants
+        system.agent.update_on_nothing(mask=hooks.dream_mask(), opt=hooks.optimizer(dream=True))
     rec.final(system, traj[:, -1])
     rec.weights(system, suffix=".end")
     return Dreamt(ret.cpu().numpy(), env_steps, F)
@@ -457,5 +458,5 @@ def _dream_update(system: System, ev: PolicyEvidence, F0):
         if mask is not None and F0 is not None:  # gated off: F stays
             m = mask.view(-1, 1, 1)
             F = (torch.where(m, F[0], F0[0]), torch.where(m, F[1], F0[1]))
-    system.agent.update(*ev.total(), mask=mask, dream=True)
+    system.agent.update(*ev.total(), mask=mask, opt=system.variants.optimizer(dream=True))
     return F
