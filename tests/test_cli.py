@@ -262,9 +262,12 @@ def test_reproduce_list_and_figure(tmp_path):
         "--out",
         str(out),
         "--no-progress",
+        "--seed",
+        "11",
     )
     assert p.returncode == 0, p.stderr
     assert (out / "fig2c.png").exists() and (out / "stats.csv").exists()
+    assert '"seed": 11' in (out / "no-dreaming" / "config.json").read_text()
     assert "Mann-Whitney" in p.stdout
     (out / "fig2c.png").unlink()
     assert biodream("figure", "fig2c", str(out)).returncode == 0

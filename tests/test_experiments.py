@@ -655,3 +655,16 @@ def test_the_confirmation_is_tested_against_both_controls(tmp_path):
     text = (tmp_path / "contrasts.txt").read_text()
     assert "Holm over 2 contrasts" in text and "(a) no model use" in text
     assert "(b) 1 equal update" in text and (tmp_path / "dream-confirm.png").exists()
+
+
+def test_reproduce_seed_and_dtype_reach_the_config_typed():
+    """`reproduce --seed/--dtype` arrive as typed updates, applied before a condition's own
+    sets: no panel's condition may set them, or it would beat the flag."""
+    p = PANELS["fig2c"]
+    label = next(iter(p.conditions))
+    cfg = condition_config(p, label, updates={"seed": 7, "dtype": "float64"})
+    assert (cfg.seed, cfg.dtype) == (7, "float64")
+    assert condition_config(p, label).seed != 7
+    for panel in PANELS.values():
+        for sets in panel.conditions.values():
+            assert not any(s.split("=")[0] in ("seed", "dtype") for s in sets), panel.name

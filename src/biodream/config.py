@@ -488,9 +488,9 @@ dream, evidence from the 52nd game; games and dreams from a reset + 18 NOOPs tha
 sees; one 50-step dream per game, traces reset, no clip. NOT reproduced: the chip's analog
 neuron and synapse dynamics (a LIF stand-in, τ_m 10 ms, h -8, w_res 100, in_w 0.02 calibrated
 so that the untrained policy's games 1-50 score as the follow-up's first block: -1.64 vs
--1.65; docs/results/dynapse/calibration), its device mismatch and noise, its generators' regular spike trains
-(held analog input instead), the dreaming agent's longer count window, and its connectivity
-draws."""
+-1.65; docs/results/dynapse/calibration), its device mismatch and noise, its generators'
+regular spike trains (held analog input instead), the dreaming agent's longer count window,
+and its connectivity draws."""
 """What ``dynapse`` follows and what it leaves out (``biodream presets``)."""
 
 _DEBUG: dict[str, Any] = {

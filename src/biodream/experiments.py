@@ -11,7 +11,7 @@ import json
 import math
 import os
 import shutil
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from contextlib import AbstractContextManager, ExitStack
 from pathlib import Path
 from typing import Any
@@ -74,6 +74,7 @@ def run_panels(
     address: str | None = None,
     tensorboard: Path | None = None,
     order: str = "longest",
+    updates: Mapping[str, Any] | None = None,
 ) -> list[Path]:
     """:func:`run_panel` for several panels (panel, out) in one pool of ``jobs`` workers.
 
@@ -88,7 +89,7 @@ def run_panels(
     all_configs = [  # every config checked before any folder is made
         {
             label: condition_config(
-                panel, label, realizations, games, preset, extra_overrides, device
+                panel, label, realizations, games, preset, extra_overrides, device, updates
             )
             for label in panel.conditions
         }

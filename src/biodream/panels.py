@@ -14,7 +14,7 @@ records.
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -638,9 +638,12 @@ def condition_config(
     preset: str | None = None,
     extra_overrides: Sequence[str] = (),
     device: str = "cpu",
+    updates: Mapping[str, Any] | None = None,
 ) -> Config:
     """The :class:`Config` one condition of a panel runs with (``preset`` None: the panel's,
-    else the default preset)."""
+    else the default preset): the preset, then ``updates`` (typed values as nested dicts,
+    what ``reproduce --seed/--dtype`` set; no panel's own sets touch them), then the
+    condition's sets, then ``extra_overrides`` (``--set``)."""
     preset = preset or panel.preset or DEFAULT_PRESET
     n_games = panel.games if games is None else games
     overrides = list(panel.conditions[label])
@@ -650,6 +653,7 @@ def condition_config(
     return resolve(
         preset,
         overrides,
+        updates=dict(updates) if updates else None,
         world=panel.world,
         realizations=panel.realizations if realizations is None else realizations,
         games=n_games,

@@ -204,12 +204,13 @@ def add_config_flags(p: argparse.ArgumentParser, *flags: str) -> None:
         )
 
 
-def flag_updates(a: argparse.Namespace) -> dict[str, Any]:
-    """What the CONFIG_FLAGS given to ``biodream train`` set, as typed values in nested
-    dicts (``--dreams 1``: ``{"phases": {"n_dreams": 1}}``) for ``config.resolve(updates=)``;
-    reproduce's --games and -B are the panel's, not these."""
+def flag_updates(a: argparse.Namespace, *flags: str) -> dict[str, Any]:
+    """What the CONFIG_FLAGS given (those named in ``flags``, all when none are) set, as
+    typed values in nested dicts (``--dreams 1``: ``{"phases": {"n_dreams": 1}}``) for
+    ``config.resolve(updates=)``; reproduce names only SHARED_FLAGS (its --games and -B are
+    the panel's, not these)."""
     out: dict[str, Any] = {}
-    for f in CONFIG_FLAGS:
+    for f in [_FLAGS[name] for name in flags] if flags else CONFIG_FLAGS:
         given = getattr(a, f.dest, None)
         if given is None or given is False:
             continue

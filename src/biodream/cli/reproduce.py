@@ -7,10 +7,12 @@ import time
 from pathlib import Path
 
 from .common import (
+    SHARED_FLAGS,
     add_backend_options,
     add_run_options,
     check_device_option,
     command,
+    flag_updates,
     n_jobs,
     name_list,
     nonneg,
@@ -110,11 +112,6 @@ def run(a: argparse.Namespace) -> int:
         raise ExperimentError("--only/--skip left no condition to run")
     set_threads(a.threads)
     check_device_option(a)
-    extra = list(a.overrides)
-    if a.seed is not None:
-        extra.append(f"seed={a.seed}")
-    if a.dtype:
-        extra.append(f"dtype={a.dtype}")
     if len(panels) == 1:
         outs = [Path(a.out) if a.out else Path("runs") / panels[0].name]
     else:
@@ -135,7 +132,8 @@ def run(a: argparse.Namespace) -> int:
         realizations=a.realizations,
         games=a.games,
         preset=a.preset,  # None: each panel's own preset, else the default
-        extra_overrides=extra,
+        extra_overrides=list(a.overrides),
+        updates=flag_updates(a, *SHARED_FLAGS),  # typed, never parsed as text
         jobs=n_jobs(a),
         device=a.device or "cpu",
         progress=not a.no_progress,
