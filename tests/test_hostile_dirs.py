@@ -460,12 +460,17 @@ def test_figure_changes_nothing_before_refusing_a_stats_txt_folder(tmp_path, fin
             "--out",
             "{t}/r",
         ],
+        "reproduce fig2c --preset debug --games 1 -B 1 --tensorboard {t}/file --out {t}/r".split(),
+        "sweep --grid model.lr_W=0.001,0.002 --preset debug --games 1 --tensorboard {t}/file "
+        "--out {t}/r".split(),
     ],
 )
 def test_bad_command_lines_are_refused_up_front(tmp_path, args):
     (tmp_path / "file").write_text("x")
     p = biodream(*[a.format(t=tmp_path) for a in args], "--no-progress", cwd=tmp_path)
-    one_line(p)
+    line = one_line(p)
+    if "--tensorboard" in args:  # every command checks it the same way, before any training
+        assert "not a folder" in line
     assert not (tmp_path / "r").exists()
     assert sorted(x.name for x in tmp_path.iterdir()) == ["file"]
 

@@ -235,9 +235,12 @@ def add_tensorboard_option(p: argparse.ArgumentParser) -> None:
 
 
 def tensorboard_dir(a: argparse.Namespace) -> Path | None:
-    """``--tensorboard DIR``, once the package is known to be there (one-line error)."""
+    """``--tensorboard DIR``, once DIR is known to be a folder or absent and the package to
+    be there (one-line errors); train, reproduce and sweep all check it here."""
     if not getattr(a, "tensorboard", None):
         return None
+    if os.path.lexists(a.tensorboard) and not Path(a.tensorboard).is_dir():
+        raise UserError(f"--tensorboard {a.tensorboard}: not a folder")
     from ..interop import need
 
     need("torch.utils.tensorboard", "tensorboard", "tensorboard")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from .common import (
     flag_updates,
     make_config,
     set_threads,
+    tensorboard_dir,
 )
 
 
@@ -87,13 +87,11 @@ def run(a: argparse.Namespace) -> int:
         run_dir = Path(a.out) if a.out else Path("runs") / f"{cfg.world.replace(':', '-')}__{stamp}"
     check_device(cfg)
     logger = None
-    if a.tensorboard:
+    if (board := tensorboard_dir(a)) is not None:
         from ..interop.tensorboard import TensorBoardLogger
 
-        if os.path.lexists(a.tensorboard) and not Path(a.tensorboard).is_dir():
-            raise UserError(f"--tensorboard {a.tensorboard}: not a folder")
         # one folder per run, named as the run directory (as reproduce and sweep name theirs)
-        logger = TensorBoardLogger(Path(a.tensorboard) / run_dir.resolve().name, cfg, run_dir)
+        logger = TensorBoardLogger(board / run_dir.resolve().name, cfg, run_dir)
     t0 = time.time()
     path = train(
         cfg,
