@@ -88,8 +88,9 @@ def branch_start(system: System, game: int, k: int, carry: Carry) -> BranchStart
 
 class _Trace(NullRecorder):
     """Per step of a branched dream, into ``trace`` (lists of (B, ...) numpy arrays): ``xi``
-    the ξ the agent read, ``action``, ``r_hat``, ``dxi_hat``, ``credit`` (the reward
-    credited)."""
+    the ξ the agent read, ``action``, ``r_hat``, ``dxi_hat``, ``credit`` (the dream
+    source's reward, r̂ or the emulator's r*, before the variants' ``credit`` hook adjusts it
+    and the stop masks it)."""
 
     def __init__(self, trace: dict):
         self.trace = trace
