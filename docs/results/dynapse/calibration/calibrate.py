@@ -32,11 +32,11 @@ def run() -> None:
         out = HERE / f"in_w-{w}"
         if (out / "metrics.csv").exists():
             continue
+        sets = [f"agent.start_learn={GAMES + 1}", f"agent.in_w={w}", f"model.in_w={w}"]
+        command = f"train --preset dynapse --dreams 0 --games {GAMES} -B {R} --no-progress"
+        command += f" --threads 1 --out {out}"
         subprocess.run(
-            [sys.executable, "-m", "biodream", "train", "--preset", "dynapse", "--dreams", "0",
-             "--games", str(GAMES), "-B", str(R), "--no-progress", "--threads", "1", "--out", str(out),
-             "--set", f"agent.start_learn={GAMES + 1}",
-             "--set", f"agent.in_w={w}", "--set", f"model.in_w={w}"],
+            [sys.executable, "-m", "biodream", *command.split(), *(f"--set={x}" for x in sets)],
             check=True,
         )
         for junk in ("weights.safetensors", "checkpoint", "reward.png", "records"):
@@ -52,8 +52,10 @@ def summary() -> None:
     print("in_w   reward g1-50 (+- sem)   entropy g1-50 [min, max]   agent_rate")
     for w in IN_W:
         rows = list(csv.DictReader(open(HERE / f"in_w-{w}" / "metrics.csv")))
-        col = lambda k: np.array([float(x[k]) for x in rows]).reshape(GAMES, R)[1:]  # noqa: E731
-        r, e, a = col("reward"), col("entropy"), col("agent_rate")
+        r, e, a = (
+            np.array([float(x[k]) for x in rows]).reshape(GAMES, R)[1:]
+            for k in ("reward", "entropy", "agent_rate")
+        )
         per = r.mean(axis=0)
         print(
             f"{w:<6} {per.mean():+.3f} +- {per.std(ddof=1) / np.sqrt(R):.3f}        "
