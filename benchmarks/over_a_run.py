@@ -18,7 +18,7 @@ import time
 import torch
 
 from biodream.config import resolve
-from biodream.training import build_system, play_game
+from biodream.training import build_run, play_game
 
 
 def main() -> None:
@@ -29,11 +29,11 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(1)
     cfg = resolve("authors", a.overrides, world="pong-ram", realizations=a.B, games=a.games)
-    system = build_system(cfg)
+    system, hooks = build_run(cfg)
     ts: list[float] = []
     for g in range(a.games):
         t = time.perf_counter()
-        play_game(system, g)
+        play_game(system, hooks, g)
         ts.append(time.perf_counter() - t)
         if (g + 1) % 25 == 0:
             rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -18,7 +18,7 @@ from biodream import ceiling, training
 from biodream.config import resolve
 from biodream.phases import awake
 from biodream.runs import METRICS, metrics_columns
-from biodream.training import build_system, train
+from biodream.training import build_run, train
 from biodream.variants.emulator import Emulator
 from biodream.worlds import make_world
 
@@ -117,20 +117,20 @@ def test_with_the_models_dynamics_and_reward_it_is_todays_branch(extra):
     """With both options at model no emulator runs: ceiling.rollout is the branched dream.
     The emulator's source with neither option, stepped beside the dream on the same actions,
     leaves it the model's dream (ξ moved by Δξ̂, r̂ credited): same Σ r̂, same update."""
-    a, b = build_system(cfg_of(extra)), build_system(cfg_of(extra))
-    assert "emulator" not in a.variants
-    b.variants.active.append(Emulator(dynamics=False, reward=False))
-    carry_a, carry_b = awake(a, 0).carry, awake(b, 0).carry
+    (a, a_hooks), (b, b_hooks) = build_run(cfg_of(extra)), build_run(cfg_of(extra))
+    assert "emulator" not in a_hooks
+    b_hooks.active.append(Emulator(dynamics=False, reward=False))
+    carry_a, carry_b = awake(a, a_hooks, 0).carry, awake(b, b_hooks, 0).carry
     for k in range(2):
-        ret_a, sim_a = ceiling.rollout(a, 0, k, carry_a)
-        ret_b, sim_b = ceiling.rollout(b, 0, k, carry_b)
+        ret_a, sim_a = ceiling.rollout(a, a_hooks, 0, k, carry_a)
+        ret_b, sim_b = ceiling.rollout(b, b_hooks, 0, k, carry_b)
         np.testing.assert_array_equal(ret_a, ret_b)
         assert not sim_a.any() and sim_b.all()  # only b stepped the emulator
     assert np.abs(ret_a).max() > 0  # r̂ ≠ 0: the reward the emulator would change is credited
     for name in ("W", "R_pi"):
         assert torch.equal(getattr(a.agent, name), getattr(b.agent, name))
-    if "baseline" in a.variants:
-        assert torch.equal(a.variants["baseline"].b, b.variants["baseline"].b)
+    if "baseline" in a_hooks:
+        assert torch.equal(a_hooks["baseline"].b, b_hooks["baseline"].b)
 
 
 KS = range(6)
@@ -144,13 +144,13 @@ def traces():
     out = {}
     for dyn, rew in CONDITIONS:
         sets = ["agent.learn_dream=false", "phases.T_branch=20", *ceiling_sets(dyn, rew)]
-        system = build_system(cfg_of(sets))
-        carry = awake(system, 0).carry
+        system, hooks = build_run(cfg_of(sets))
+        carry = awake(system, hooks, 0).carry
         before = [w.get_state() for w in system.worlds]
         runs = []
         for k in KS:
             tr: dict = {}
-            ret, sim = ceiling.rollout(system, 0, k, carry, tr)
+            ret, sim = ceiling.rollout(system, hooks, 0, k, carry, tr)
             assert [w.get_state() for w in system.worlds] == before  # the real game put back
             runs.append((tr, ret, sim))
         out[dyn, rew] = (system, runs, carry)
@@ -243,10 +243,10 @@ def test_ceiling_dreams_learn_and_resume_exactly(tmp_path, monkeypatch):
     straight = Path(train(cfg, tmp_path / "s", progress=False))
     real = training.play_game
 
-    def stop_at_2(sys, game, run=None):
+    def stop_at_2(sys, hooks, game, run=None):
         if game == 2:
             raise RuntimeError("stopped")
-        return real(sys, game, run)
+        return real(sys, hooks, game, run)
 
     monkeypatch.setattr(training, "play_game", stop_at_2)
     with pytest.raises(RuntimeError, match="stopped"):

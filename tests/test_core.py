@@ -10,7 +10,7 @@ import torch
 
 from biodream.config import resolve
 from biodream.phases import awake, dream
-from biodream.training import build_system, train
+from biodream.training import build_run, build_system, train
 
 SMALL = [
     "agent.N=40",
@@ -47,10 +47,10 @@ def test_fast_agent_aggregate_equals_online_form(n_fut):
             games=2,
             dtype="float64",
         )
-        sys = build_system(cfg)
-        carry = awake(sys, 0).carry
-        dream(sys, 0, 0, carry=carry)
-        awake(sys, 1)
+        sys, hooks = build_run(cfg)
+        carry = awake(sys, hooks, 0).carry
+        dream(sys, hooks, 0, 0, carry=carry)
+        awake(sys, hooks, 1)
         out.append(_weights(sys))
     init = build_system(cfg)
     assert not torch.allclose(out[0]["W"], init.agent.W)  # the agent did learn
@@ -231,11 +231,11 @@ def test_compiled_model_kernel_equals_torch_adam():
             games=3,
             dtype="float64",
         )
-        sys = build_system(cfg)
+        sys, hooks = build_run(cfg)
         assert (sys.model.fused is not None) == (kernel == "compiled")
         for g in range(3):
-            carry = awake(sys, g).carry
-            dream(sys, g, 0, carry=carry)
+            carry = awake(sys, hooks, g).carry
+            dream(sys, hooks, g, 0, carry=carry)
         out[kernel] = (_weights(sys), sys.model.state_tensors())
     for k, w in out["torch"][0].items():
         torch.testing.assert_close(w, out["compiled"][0][k], rtol=1e-10, atol=1e-13)
@@ -278,14 +278,14 @@ def test_sparse_input_equals_the_dense_product(module, n_fut, learning):
                 sets.append("model.kernel=" + ("compiled" if kernel == "sparse" else "torch"))
         cfg = resolve("authors", SMALL + sets, world="toy-track", realizations=3, games=3,
                       dtype="float64")  # fmt: skip
-        sys = build_system(cfg)
+        sys, hooks = build_run(cfg)
         net = getattr(sys, module)
         assert net.sparse == (kernel == "sparse")
         rates = []
         for g in range(3):
-            carry = awake(sys, g).carry
+            carry = awake(sys, hooks, g).carry
             rates.append(float(net.state.s_bar.mean()))
-            dream(sys, g, 0, carry=carry)
+            dream(sys, hooks, g, 0, carry=carry)
         assert (net._W_T is not None) == (kernel == "sparse")  # the recursion ran
         out[kernel] = _weights(sys)
     assert max(rates) > 0.01  # the module spiked: the gather had work
@@ -326,9 +326,9 @@ def test_every_tensor_on_the_configured_device_and_dtype(dtype):
         dtype=dtype,
         device="cpu",
     )
-    sys = build_system(cfg)
-    carry = awake(sys, 0).carry
-    dream(sys, 0, 0, carry=carry)
+    sys, hooks = build_run(cfg)
+    carry = awake(sys, hooks, 0).carry
+    dream(sys, hooks, 0, 0, carry=carry)
     want = getattr(torch, dtype)
     tensors = {f"agent.{k}": getattr(sys.agent, k) for k in ("W", "W_in", "R_pi", "pi")}
     tensors |= {f"model.{k}": getattr(sys.model, k) for k in ("W", "W_in", "R_xi", "R_r")}

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from biodream import counterfactual as cf
+from biodream import variants
 from biodream.cli import main
 from biodream.config import resolve
 from biodream.diagnose import capture_config
@@ -58,8 +59,9 @@ def test_the_instrument_on_a_tiny_run(run, tmp_path):
                           dtype="float64"), n_fut=0, n_dreams=0, dream_branch=1,
                   branch_dynamics="emulator", branch_reward="model")  # fmt: skip
     system, _ = trained_system(run, cfg)
+    hooks = variants.build(system)
     UpdateCapture(system.agent)
-    carry = awake(system, 2 + cf.GAME_OFFSET).carry
+    carry = awake(system, hooks, 2 + cf.GAME_OFFSET).carry
     states, _ = carry.states
     xs = carry.inputs.xi
     for s, j in enumerate((0, 20, 40)):

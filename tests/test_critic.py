@@ -87,14 +87,14 @@ def test_game_0_is_untouched_and_v_learns_from_it(pair):
 
 def test_the_critic_resumes_from_a_checkpoint(pair, tmp_path):
     from biodream.runs import RunDir, read_config
-    from biodream.training import build_system, load_checkpoint
+    from biodream.training import build_run, load_checkpoint
 
     _, (d_c, _) = pair
     cfg = read_config(d_c)
-    system = build_system(cfg)
-    assert load_checkpoint(RunDir(d_c, cfg), system) == 3
+    system, hooks = build_run(cfg)
+    assert load_checkpoint(RunDir(d_c, cfg), system, hooks) == 3
     t = load_file(str(d_c / "checkpoint" / "state.safetensors"))
-    critic = system.variants["critic"]
+    critic = hooks["critic"]
     torch.testing.assert_close(critic.R_V, t["agent.critic.R_V"], rtol=0, atol=0)
     st = critic.opt.state_tensors()
     torch.testing.assert_close(

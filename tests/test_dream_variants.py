@@ -16,11 +16,11 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from biodream import diagnose, training
+from biodream import diagnose, training, variants
 from biodream.config import ConfigError, resolve
 from biodream.phases import Uniforms, imagine
 from biodream.plasticity import reward_baseline
-from biodream.training import build_system, train
+from biodream.training import build_run, build_system, train
 from biodream.variants.branch import shifted
 from biodream.variants.gate import GATE_GAMES
 from biodream.worlds.base import IN_PLAY
@@ -170,7 +170,7 @@ def test_in_play_is_one_table():
     assert f(torch.as_tensor(xi)).tolist() == [True, False, False, False]
     cfg = resolve("debug", ["phases.dream_stop_out_of_play=true"], world="toy-bandit")
     with pytest.raises(ConfigError, match="dream_stop_out_of_play"):
-        build_system(cfg)
+        build_run(cfg)
 
 
 def test_a_stopped_dream_keeps_the_evidence_before_the_stop():
@@ -180,7 +180,7 @@ def test_a_stopped_dream_keeps_the_evidence_before_the_stop():
         "debug", ["phases.dream_stop_out_of_play=true", "model.N=30"], realizations=2,
         dtype="float64",
     )  # fmt: skip
-    sys = build_system(cfg)
+    sys, hooks = build_run(cfg)
     with torch.no_grad():  # a model that predicts something
         sys.model.R_xi.normal_(0, 5.0, generator=torch.Generator().manual_seed(1))
         sys.model.R_r.normal_(0, 1.0, generator=torch.Generator().manual_seed(2))
@@ -192,14 +192,14 @@ def test_a_stopped_dream_keeps_the_evidence_before_the_stop():
     def go(steps, stop):
         sys.agent.restore(start[0])
         sys.model.restore(start[1])
-        ev = sys.evidence(n)
-        traj, ret = imagine(sys, xi0, steps, ev, Uniforms(u), dreaming=stop)
+        ev = sys.evidence(n, hooks.value_fn)
+        traj, ret = imagine(sys, hooks, xi0, ev, Uniforms(u[:steps]), dreaming=stop)
         return traj, ret, ev.total()
 
     traj, _, _ = go(n, False)
     out = traj[0, 5].clone()
     real = IN_PLAY["pong-ram"]
-    sys.variants["stop"].in_play = lambda xi: real(xi) & ~(xi == out).all(-1)  # 0 leaves at 5
+    hooks["stop"].in_play = lambda xi: real(xi) & ~(xi == out).all(-1)  # 0 leaves at 5
     _, ret, (G_rec, G_out) = go(n, True)
     _, ret5, (G5_rec, G5_out) = go(5, False)
     _, ret_n, (Gn_rec, Gn_out) = go(n, False)
@@ -232,14 +232,14 @@ def test_stop_out_of_play_changes_the_dream_update_only(default, tmp_path, monke
 
 def test_gate_is_the_recent_error_below_its_running_median():
     cfg = resolve("debug", ["phases.dream_gate=true"], realizations=3)
-    sys = build_system(cfg)
+    hooks = variants.build(build_system(cfg))
     rng = np.random.default_rng(0)
     errs = rng.random((3, 40))
     for g in range(40):
-        sys.variants["gate"].note(errs[:, g])
+        hooks["gate"].note(errs[:, g])
         means = [errs[:, max(0, h - GATE_GAMES + 1) : h + 1].mean(1) for h in range(g + 1)]
         want = means[-1] < np.median(np.stack(means, 1), 1)
-        assert sys.variants["gate"].open.tolist() == want.tolist(), g
+        assert hooks["gate"].open.tolist() == want.tolist(), g
 
 
 def test_gated_dreams_update_only_where_the_gate_is_open(default, tmp_path):
@@ -334,10 +334,10 @@ def test_resume_is_exact_with_the_variants_on(tmp_path, monkeypatch):
     straight = Path(train(cfg, tmp_path / "s", progress=False))
     real = training.play_game
 
-    def stop_at_2(sys, game, run=None):
+    def stop_at_2(sys, hooks, game, run=None):
         if game == 2:
             raise RuntimeError("stopped")
-        return real(sys, game, run)
+        return real(sys, hooks, game, run)
 
     monkeypatch.setattr(training, "play_game", stop_at_2)
     with pytest.raises(RuntimeError, match="stopped"):
@@ -365,9 +365,10 @@ def test_replay_updates_apply_the_games_own_evidence_again(tmp_path):
             "authors", BASE + sets + extra, world="pong-ram", realizations=2, games=1,
             dtype="float64",
         )  # fmt: skip
-        return build_system(cfg)
+        return build_run(cfg)
 
-    plain, replayed = system([]), system(["phases.replay_updates=2"])
+    plain, plain_hooks = system([])
+    replayed, replayed_hooks = system(["phases.replay_updates=2"])
     seen = []
     real_update = plain.agent.update
 
@@ -376,19 +377,19 @@ def test_replay_updates_apply_the_games_own_evidence_again(tmp_path):
         real_update(G_rec, G_out, mask=mask, opt=opt)
 
     plain.agent.update = keep
-    res_p, ret_p = training.play_game(plain, 0)
-    res_r, ret_r = training.play_game(replayed, 0)
+    res_p, ret_p = training.play_game(plain, plain_hooks, 0)
+    res_r, ret_r = training.play_game(replayed, replayed_hooks, 0)
     assert ret_p is None and ret_r is None  # no dream either way
     np.testing.assert_array_equal(res_p.reward, res_r.reward)
     assert len(seen) == 1
     plain.agent.update = real_update
     for _ in range(2):
-        plain.agent.update(*seen[0], opt=plain.variants.optimizer(dream=True))
+        plain.agent.update(*seen[0], opt=plain_hooks.optimizer(dream=True))
     for k in ("W", "R_pi"):
         a, b = getattr(plain.agent, k), getattr(replayed.agent, k)
         torch.testing.assert_close(a, b, rtol=0, atol=0)
-    once = system([])
-    training.play_game(once, 0)
+    once, once_hooks = system([])
+    training.play_game(once, once_hooks, 0)
     assert not torch.equal(once.agent.W, replayed.agent.W)  # the replays moved W
 
 

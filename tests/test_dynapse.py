@@ -15,7 +15,7 @@ from biodream.networks import sparse_positive
 from biodream.neurons import LIFParameters, lif_init, lif_step, lif_window
 from biodream.optimizers import BatchedAdam
 from biodream.phases import awake, dream
-from biodream.training import build_system
+from biodream.training import build_run, build_system
 
 TINY = ["agent.N=24", "model.N=24", "phases.T=6", "phases.T_dream=4", "agent.start_learn=0"]
 
@@ -99,10 +99,10 @@ def test_skipping_w_is_exact():
         base = TINY + ["agent.w_std=0", "agent.lr_W=0", *extra]
         out = []
         for skip in (True, False):
-            sys = build_system(resolve("authors", base, world="pong-ram", realizations=2))
+            sys, hooks = build_run(resolve("authors", base, world="pong-ram", realizations=2))
             assert sys.agent.no_rec
             sys.agent.no_rec = skip  # False: W ŝ by the product, as any other W
-            awake(sys, 0)
+            awake(sys, hooks, 0)
             out.append((sys.agent.R_pi.clone(), sys.agent.state.v.clone(), sys.agent.rate()))
         for a, b in zip(*out, strict=True):
             assert torch.equal(a, b)
@@ -153,10 +153,10 @@ def test_fused_adam_drop_matches_batched_adam():
     for kernel in ("compiled", "torch"):
         cfg = resolve("dynapse", base + [f"model.kernel={kernel}"], world="pong-ram",
                       realizations=2, dtype="float64")  # fmt: skip
-        sys = build_system(cfg)
+        sys, hooks = build_run(cfg)
         assert (sys.model.fused is not None) == (kernel == "compiled")  # both paths run
-        awake(sys, 0)
-        awake(sys, 1)
+        awake(sys, hooks, 0)
+        awake(sys, hooks, 1)
         out.append((sys.model.R_xi.clone(), sys.model.R_r.clone(), sys.model.W.clone()))
     for a, b in zip(*out, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-12)
@@ -171,9 +171,9 @@ def test_dream_noops_are_unseen_env_steps():
     for n in (0, 17):
         cfg = resolve("dynapse", TINY + [f"phases.dream_noops={n}"], world="pong-ram",
                       realizations=2)  # fmt: skip
-        sys = build_system(cfg)
-        carry = awake(sys, 0).carry
-        env = dream(sys, 0, 0, carry=carry).env_steps
+        sys, hooks = build_run(cfg)
+        carry = awake(sys, hooks, 0).carry
+        env = dream(sys, hooks, 0, 0, carry=carry).env_steps
         steps[n] = env
     np.testing.assert_array_equal(steps[17], steps[0] + 17)
     np.testing.assert_array_equal(steps[0], [1, 1])  # T_warmup = 0: one NOOP
@@ -201,12 +201,12 @@ def test_place_cells_quantized():
 def test_dynapse_preset_learns_readouts_only(tmp_path):
     """A tiny run of the preset: W^A and W^M stay 0, only R^π, R^ξ, R^r move."""
     cfg = resolve("dynapse", TINY + ["phases.T_dream=5"], world="pong-ram", realizations=2)
-    sys = build_system(cfg)
+    sys, hooks = build_run(cfg)
     R0 = sys.agent.R_pi.clone()
     for g in range(3):
-        carry = awake(sys, g).carry
+        carry = awake(sys, hooks, g).carry
         sys.model.R_r.fill_(0.01)  # a dreamed reward (6-step games see none)
-        dream(sys, g, 0, carry=carry)
+        dream(sys, hooks, g, 0, carry=carry)
     assert (sys.agent.W == 0).all() and (sys.model.W == 0).all()
     assert not torch.equal(sys.agent.R_pi, R0)
     assert sys.model.R_xi.abs().sum() > 0

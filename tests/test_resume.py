@@ -27,7 +27,7 @@ from biodream.config import resolve
 from biodream.runs import RunDir, read_config
 from biodream.training import (
     STATE_TENSORS,
-    build_system,
+    build_run,
     game_rows,
     load_checkpoint,
     play_game,
@@ -195,12 +195,12 @@ def _weights(sys_) -> dict[str, torch.Tensor]:
 def test_kill_during_a_checkpoint_write_leaves_the_previous_one(tmp_path, monkeypatch):
     cfg = resolve("debug", world="pong-ram", realizations=B, games=4)
     run = RunDir.create(tmp_path / "run", cfg)
-    sys_ = build_system(cfg)
-    res, dream_ret = play_game(sys_, 0)
+    sys_, hooks = build_run(cfg)
+    res, dream_ret = play_game(sys_, hooks, 0)
     run.append_metrics(game_rows(cfg, sys_, 0, res, dream_ret))  # the rows it covers
-    save_checkpoint(run, sys_, 1)
+    save_checkpoint(run, sys_, hooks, 1)
     good = _weights(sys_)
-    play_game(sys_, 1)  # the weights move on
+    play_game(sys_, hooks, 1)  # the weights move on
     assert any(not torch.equal(good[k], v) for k, v in _weights(sys_).items())
 
     def crash(src, dst):  # the process dies between writing the temp file and renaming it
@@ -209,10 +209,10 @@ def test_kill_during_a_checkpoint_write_leaves_the_previous_one(tmp_path, monkey
     with monkeypatch.context() as m:
         m.setattr(os, "replace", crash)
         with pytest.raises(OSError, match="killed"):
-            save_checkpoint(run, sys_, 2)
+            save_checkpoint(run, sys_, hooks, 2)
     assert (run.checkpoint / "state.safetensors.tmp").exists()  # the stray temp file
-    fresh = build_system(cfg)
-    assert load_checkpoint(run, fresh) == 1
+    fresh, fresh_hooks = build_run(cfg)
+    assert load_checkpoint(run, fresh, fresh_hooks) == 1
     for k, v in _weights(fresh).items():
         assert torch.equal(v, good[k]), k
     # the stray temp file does not stop the run from resuming to the end
@@ -233,8 +233,8 @@ def test_diverging_run_stops_with_one_line_and_keeps_its_good_checkpoint(tmp_pat
     assert _games_done(d) == 2 and _rows(d) == 3 * B
     assert not (d / "DONE").exists() and not (d / "weights.safetensors").exists()
     cfg = read_config(d)
-    sys_ = build_system(cfg)
-    assert load_checkpoint(RunDir(d, cfg), sys_) == 2
+    sys_, hooks = build_run(cfg)
+    assert load_checkpoint(RunDir(d, cfg), sys_, hooks) == 2
     assert bool(torch.isfinite(sys_.agent.W).all())
 
 

@@ -24,7 +24,7 @@ import torch
 
 from .config import resolve
 from .oracle import replay_game
-from .training import build_system, play_game, train
+from .training import build_run, play_game, train
 from .worlds.base import step_all
 
 CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
@@ -64,11 +64,11 @@ def time_per_game(
         device=device,
         dtype=dtype,
     )
-    system = build_system(cfg)
-    play_game(system, 0)  # warm-up
+    system, hooks = build_run(cfg)
+    play_game(system, hooks, 0)  # warm-up
     t = time.perf_counter()
     for g in range(1, games + 1):
-        play_game(system, g)
+        play_game(system, hooks, g)
     _sync(device)
     return (time.perf_counter() - t) / games / B
 
@@ -84,7 +84,7 @@ def split(
     """Seconds per realization-game of each part of an awake game, timed alone."""
     sets = ["agent.start_learn=0"] + ([f"agent.N={N}", f"model.N={N}"] if N else []) + [*extra]
     cfg = resolve("authors", sets, world=world, realizations=B, device=device, dtype=dtype)
-    system = build_system(cfg)
+    system, hooks = build_run(cfg)
     T = cfg.phases.T_startup + cfg.phases.T
     K = system.spec.n_actions
     rng = np.random.default_rng(0)
@@ -120,7 +120,7 @@ def split(
         _sync(device)
 
     def agent_learning():
-        ev = system.evidence(cfg.phases.T)
+        ev = system.evidence(cfg.phases.T, hooks.value_fn)
         pi = system.agent.pi
         a = torch.zeros(B, dtype=torch.long, device=system.device)
         r = torch.zeros(B, dtype=system.dtype, device=system.device)
@@ -319,17 +319,20 @@ def trend(run_dir: Path, games: int = 6, early: int = 100) -> dict[str, float]:
 
     run_dir = Path(run_dir)
     cfg = read_config(run_dir)
-    late = build_system(cfg)
-    g_late = load_checkpoint(RunDir(run_dir, cfg), late)
+    late, late_hooks = build_run(cfg)
+    g_late = load_checkpoint(RunDir(run_dir, cfg), late, late_hooks)
     if g_late == 0:
         raise RunError(f"{run_dir}: no checkpoint to time (train it for a while first)")
-    fresh = build_system(cfg)
+    fresh, fresh_hooks = build_run(cfg)
     g_early = max(early, cfg.agent.start_learn)
     times: dict[str, list[float]] = {"early": [], "late": []}
     for i in range(games + 1):
-        for name, system, g in (("early", fresh, g_early), ("late", late, g_late)):
+        for name, system, hooks, g in (
+            ("early", fresh, fresh_hooks, g_early),
+            ("late", late, late_hooks, g_late),
+        ):
             t = time.perf_counter()
-            play_game(system, g + i)
+            play_game(system, hooks, g + i)
             if i:  # the first game of each warms up (compiles)
                 times[name].append(time.perf_counter() - t)
     return {

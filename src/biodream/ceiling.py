@@ -29,6 +29,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .config import Config
+from .hooks import Variants
 from .phases import Carry, System
 from .variants.branch import branch as _branch
 from .variants.emulator import r_star_before
@@ -42,16 +43,19 @@ def uses_emulator(cfg: Config) -> bool:
     return ph.branch_dynamics == "emulator" or ph.branch_reward == "emulator"
 
 
-def branch(system: System, game: int, k: int, carry: Carry, res=None) -> np.ndarray:
-    """Branched dream k after game ``game``, its dynamics and reward as ``phases.branch_dynamics``
-    and ``phases.branch_reward`` say (module docstring). Adds the emulator steps taken to
-    ``res.dream_sim_steps`` (a :class:`biodream.phases.GameResult`) when given. Returns the
-    credited Σ r (B,): Σ r̂, or Σ r* with the true reward."""
-    return _branch(system, game, k, carry, res)
+def branch(
+    system: System, hooks: Variants, game: int, k: int, carry: Carry, res=None
+) -> np.ndarray:
+    """Branched dream k after game ``game`` (``hooks``: the run's variants), its dynamics and
+    reward as ``phases.branch_dynamics`` and ``phases.branch_reward`` say (module docstring).
+    Adds the emulator steps taken to ``res.dream_sim_steps`` (a
+    :class:`biodream.phases.GameResult`) when given. Returns the credited Σ r (B,): Σ r̂,
+    or Σ r* with the true reward."""
+    return _branch(system, hooks, game, k, carry, res)
 
 
 def rollout(
-    system: System, game: int, k: int, carry: Carry, trace: dict | None = None
+    system: System, hooks: Variants, game: int, k: int, carry: Carry, trace: dict | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The dream of :func:`branch`; returns (Σ credited r (B,), emulator steps (B,)).
 
@@ -60,6 +64,6 @@ def rollout(
     and with the emulator ``xi_true`` (its ξ after the step) and ``r_true``; and ``start``
     (the agent step j of each realization)."""
     sim = SimpleNamespace(dream_sim_steps=None)
-    ret = _branch(system, game, k, carry, sim, trace)
+    ret = _branch(system, hooks, game, k, carry, sim, trace)
     steps = sim.dream_sim_steps
     return ret, np.zeros(system.B, np.int64) if steps is None else steps

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .hooks import Variants
 from .networks import STATE_TENSORS
 from .phases import System
 from .provenance import provenance
@@ -48,13 +49,14 @@ def digest(t: dict[str, torch.Tensor], meta: dict[str, str]) -> str:
     return h.hexdigest()
 
 
-def save_checkpoint(run: RunDir, system: System, games_done: int) -> None:
+def save_checkpoint(run: RunDir, system: System, hooks: Variants, games_done: int) -> None:
     """Everything needed to go on after ``games_done`` games, written atomically.
 
     ``state.safetensors`` is written to a temporary file and renamed, so a kill leaves
     either the previous checkpoint or the new one; its metadata holds ``games_done``,
     ``exact_world``, the hash of the config and a checksum over all of it and the tensors.
-    ``state.json`` repeats ``games_done`` for people (not read back).
+    ``state.json`` repeats ``games_done`` for people (not read back). ``hooks``: the run's
+    variants, whose state (hook ``tensors``) the checkpoint carries.
     """
     t: dict[str, torch.Tensor] = {}
     for mod_name, names in STATE_TENSORS.items():
@@ -66,7 +68,7 @@ def save_checkpoint(run: RunDir, system: System, games_done: int) -> None:
     xr = system.xi_range
     t["xi_min"], t["xi_max"], t["xi_start"] = xr.min, xr.max, xr.start
     t["interactions"] = torch.as_tensor(system.interactions)
-    t.update(system.variants.tensors())  # the variants' state (none when they are off)
+    t.update(hooks.tensors())  # the variants' state (none when they are off)
     exact = system.exact_world  # False once a world restarted from its seed
     for b, w in enumerate(system.worlds):
         try:
@@ -113,8 +115,11 @@ def read_checkpoint(run_dir: Path) -> tuple[dict[str, torch.Tensor], dict[str, s
     return t, meta
 
 
-def load_checkpoint(run: RunDir, system: System, trust_pickle: bool = False) -> int:
-    """Restore ``system`` from the run's checkpoint; returns the number of games done.
+def load_checkpoint(
+    run: RunDir, system: System, hooks: Variants, trust_pickle: bool = False
+) -> int:
+    """Restore ``system`` and the run's variants ``hooks`` from the run's checkpoint;
+    returns the number of games done.
 
     Refused (:class:`RunError`): a file that does not parse, a missing or wrong checksum,
     a config hash other than config.json's. A world state only unpickling could restore
@@ -140,7 +145,7 @@ def load_checkpoint(run: RunDir, system: System, trust_pickle: bool = False) -> 
         for name in ("min", "max", "start"):
             copy_exact(getattr(system.xi_range, name), t[f"xi_{name}"], f"xi_{name}")
         system.interactions = t["interactions"].numpy().astype(np.int64).copy()
-        system.variants.load_tensors(t)
+        hooks.load_tensors(t)
         system.exact_world = meta.get("exact_world") == "True"
         for b, w in enumerate(system.worlds):
             if f"world.{b}" in t:

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from . import variants
 from .diagnose import capture_config
 from .networks import UpdateCapture
 from .phases import ACTION, Carry, System, _u, awake
@@ -74,6 +75,7 @@ def counterfactual(
         branch_reward="model",
     )  # fmt: skip
     system, _ = trained_system(run_dir, base)
+    hooks = variants.build(system)  # the branch's emulator: the game keeps its states
     UpdateCapture(system.agent)  # the games' updates are collected, never applied
     H = 1 + max(ks)
     from tqdm import tqdm
@@ -83,7 +85,7 @@ def counterfactual(
     sim_steps = 0
     for i in range(games):
         g = cfg.games + GAME_OFFSET + i
-        carry = awake(system, g).carry
+        carry = awake(system, hooks, g).carry
         got, n = _game(system, g, carry, H, every)
         sim_steps += n
         for key, v in got.items():

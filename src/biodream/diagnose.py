@@ -34,7 +34,9 @@ from typing import Any, cast
 import numpy as np
 import torch
 
+from . import variants
 from .config import Config
+from .hooks import Variants
 from .networks import UpdateCapture
 from .phases import System, awake, dream
 from .recording import NullRecorder
@@ -243,10 +245,11 @@ def diagnose(
     # the games keep their traces F for the dreams that carry them (the game is untouched)
     base = capture_config(cfg, n_fut=0, n_dreams=1, dream_reset_traces=False)
     system, source = trained_system(run_dir, base)
+    hooks = variants.build(system)  # base's variants, under every view of the system
     capture = UpdateCapture(system.agent)
     bar = _bar(games + len(plans) * (games // 2), progress)
-    got = _games(system, capture, cfg, games, horizon, branch_every, bar)
-    G_plan = {n_fut: _plans(system, capture, cfg, n_fut, games, bar) for n_fut in plans}
+    got = _games(system, hooks, capture, cfg, games, horizon, branch_every, bar)
+    G_plan = {n_fut: _plans(system, hooks, capture, cfg, n_fut, games, bar) for n_fut in plans}
     bar.close()
     root = Path(out) if out else run_dir
     out = ensure_dir(Path(out) if out else run_dir / "diagnose", root)
@@ -297,8 +300,8 @@ class _Gathered:
         }
 
 
-def _games(system: System, capture: UpdateCapture, cfg: Config, games: int, horizon: int,
-           branch_every: int, bar) -> _Gathered:  # fmt: skip
+def _games(system: System, hooks: Variants, capture: UpdateCapture, cfg: Config, games: int,
+           horizon: int, branch_every: int, bar) -> _Gathered:  # fmt: skip
     """The fresh real games (random streams beyond the run's own games), each with its model
     horizon and one dream of every form from the game's weights and traces F."""
     forms = dream_forms(cfg)
@@ -307,7 +310,7 @@ def _games(system: System, capture: UpdateCapture, cfg: Config, games: int, hori
         g = cfg.games + i
         tr = Trace()
         capture.G.clear()
-        res = awake(system, g, tr)
+        res = awake(system, hooks, g, tr)
         got.G_real.append(_flat(capture.G[-1]))
         got.real_reward.append(res.reward)
         xi, action, reward, _ = tr.arrays()
@@ -318,20 +321,20 @@ def _games(system: System, capture: UpdateCapture, cfg: Config, games: int, hori
         got.r_hat_sum.append(rs)
         got.r_real_sum.append(rr)
         for form, options in forms.items():
-            _dream_form(system.with_cfg(capture_config(cfg, n_fut=0, **options)), capture, g, res,
-                        got, form, i < games // 2)  # fmt: skip
+            view = system.with_cfg(capture_config(cfg, n_fut=0, **options))
+            _dream_form(view, hooks, capture, g, res, got, form, i < games // 2)
         bar.update(1)
     return got
 
 
-def _dream_form(view: System, capture: UpdateCapture, g: int, res, got: _Gathered, form: str,
-                align: bool) -> None:  # fmt: skip
+def _dream_form(view: System, hooks: Variants, capture: UpdateCapture, g: int, res,
+                got: _Gathered, form: str, align: bool) -> None:  # fmt: skip
     """One dream of ``form`` after game ``g`` (``res``: the game's result and carry); with
     ``align``, its update joins the alignment's (half of the games, against the other half)."""
     in_play = IN_PLAY.get(view.cfg.world)
     dtr = Trace()
     capture.G.clear()
-    ret = dream(view, g, 0, dtr, carry=res.carry).ret  # each form from the game's F
+    ret = dream(view, hooks, g, 0, dtr, carry=res.carry).ret  # each form from the game's F
     if align:
         got.G_dream[form].append(_flat(capture.G[-1]))
     dxi, _, _, r_hat = dtr.arrays()
@@ -344,7 +347,10 @@ def _dream_form(view: System, capture: UpdateCapture, g: int, res, got: _Gathere
         st["in_play"].append(in_play(dxi[w:]).sum(0))
 
 
-def _plans(system: System, capture: UpdateCapture, cfg: Config, n_fut: int, games: int, bar):
+def _plans(
+    system: System, hooks: Variants, capture: UpdateCapture, cfg: Config, n_fut: int, games: int,
+    bar,
+):  # fmt: skip
     """The policy gradients of the plans of horizon ``n_fut`` alone, over half as many fresh
     games (awake learning off)."""
     pcfg = capture_config(cfg, n_fut=n_fut, n_dreams=0)
@@ -353,7 +359,7 @@ def _plans(system: System, capture: UpdateCapture, cfg: Config, n_fut: int, game
     out = []
     for i in range(games // 2):
         capture.G.clear()
-        awake(view, cfg.games + games + i, None)
+        awake(view, hooks, cfg.games + games + i, None)
         out.append(_flat(capture.G[-1]))
         bar.update(1)
     return out

@@ -8,13 +8,14 @@ The hooks:
 
 - ``wants_evidence(on)``, ``keeps(on)``: what an awake game must gather for the variant
   (the game's policy evidence; its inputs ``"inputs"`` or emulator states ``"states"``);
-- ``after_game(system, ev, result, on)``: after the game's own agent update;
+- ``after_game(system, hooks, ev, result, on)``: after the game's own agent update
+  (``hooks``: all the run's variants, the :class:`Variants` calling it);
 - ``counter(system)``: a per-dream rule of which imagined steps count, or None;
 - ``credit(r, r_ev, live)``: the reward a dreamed or planned step credits to the evidence;
 - ``dream_mask()``: where a dream may update the agent, (B,) bool, or None;
 - ``source(system, start, carry)``: what moves ξ and gives the reward in a branched dream;
-- ``more_dreams`` and ``dream_more(system, game, carry, result, ret)``: dreams after a
-  game's own;
+- ``more_dreams`` and ``dream_more(system, hooks, game, carry, result, ret)``: dreams
+  after a game's own;
 - ``has_value`` and ``value(s_bar)``: a value V(s̄) whose TD error the evidence credits
   instead of the reward;
 - ``optimizer(dream)``: the Adam state an agent update steps (``dream``: a dream's or a
@@ -48,8 +49,9 @@ class Variant:
         """What an awake game must keep for the dreams after it: "inputs", "states"."""
         return set()
 
-    def after_game(self, system: Any, ev: Any, result: Any, on: bool) -> None:
-        """After an awake game's agent update (``ev``: its evidence, or None)."""
+    def after_game(self, system: Any, hooks: Variants, ev: Any, result: Any, on: bool) -> None:
+        """After an awake game's agent update (``ev``: its evidence, or None; ``hooks``: all
+        the run's variants)."""
 
     def counter(self, system: Any) -> Counter | None:
         """A fresh rule of which steps of one dream count, or None (every step counts)."""
@@ -68,9 +70,11 @@ class Variant:
         """What moves ξ and credits the reward in a branched dream; None: the model."""
         return None
 
-    def dream_more(self, system: Any, game: int, carry: Any, result: Any, ret: Any) -> None:
-        """The variant's dreams after game ``game`` (learning on); adds their Σ r to ``ret``
-        (B,) in place, one dream at a time."""
+    def dream_more(
+        self, system: Any, hooks: Variants, game: int, carry: Any, result: Any, ret: Any
+    ) -> None:
+        """The variant's dreams after game ``game`` (learning on), under all the run's
+        variants ``hooks``; adds their Σ r to ``ret`` (B,) in place, one dream at a time."""
         raise NotImplementedError
 
     has_value = False
@@ -117,7 +121,7 @@ class Variants:
 
     def after_game(self, system: Any, ev: Any, result: Any, on: bool) -> None:
         for v in self.active:
-            v.after_game(system, ev, result, on)
+            v.after_game(system, self, ev, result, on)
 
     def counters(self, system: Any) -> list[Counter]:
         return [c for c in (v.counter(system) for v in self.active) if c is not None]
@@ -150,7 +154,7 @@ class Variants:
     def dream_more(self, system: Any, game: int, carry: Any, result: Any, ret: Any) -> None:
         for v in self.active:
             if v.more_dreams:
-                v.dream_more(system, game, carry, result, ret)
+                v.dream_more(system, self, game, carry, result, ret)
 
     @property
     def has_value(self) -> bool:
@@ -159,6 +163,11 @@ class Variants:
     def value(self, s_bar: torch.Tensor) -> torch.Tensor:
         """The first variant's value that has one."""
         return next(v for v in self.active if v.has_value).value(s_bar)
+
+    @property
+    def value_fn(self) -> Callable[[torch.Tensor], torch.Tensor] | None:
+        """:meth:`value` where a variant has one, else None: what ``System.evidence`` takes."""
+        return self.value if self.has_value else None
 
     def optimizer(self, dream: bool) -> Any:
         for v in self.active:

@@ -12,6 +12,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from .hooks import Variants
 from .networks import Agent, ModelStep, Transition, WorldModel
 from .plasticity import PolicyEvidence
 from .recording import NullRecorder
@@ -132,11 +133,12 @@ class _GameStats:
 class _Planner:
     """The plans of one awake game (paper §Planning): plan j from agent step 2 n_fut (j + 1)."""
 
-    def __init__(self, system: System, game: int, n_fut: int, rec: NullRecorder):
-        self.system, self.game, self.n_fut, self.every = system, game, n_fut, 2 * n_fut
+    def __init__(self, system: System, hooks: Variants, game: int, n_fut: int, rec: NullRecorder):
+        self.system, self.hooks, self.game = system, hooks, game
+        self.n_fut, self.every = n_fut, 2 * n_fut
         n_plans = (system.cfg.phases.T - 1) // self.every if n_fut else 0
         learn = n_plans and system.cfg.agent.learn_dream
-        self.ev = system.evidence(n_plans * n_fut) if learn else None
+        self.ev = system.evidence(n_plans * n_fut, hooks.value_fn) if learn else None
         self.on = bool(n_plans) and (self.ev is not None or rec.active)
         self.t: list[int] = []
         self.xi: list[torch.Tensor] = []
@@ -146,7 +148,9 @@ class _Planner:
         if self.on and k > 0 and k % self.every == 0:
             self.t.append(t)
             self.xi.append(
-                plan(self.system, xi, self.ev, self.game, k // self.every - 1, self.n_fut)
+                plan(
+                    self.system, self.hooks, xi, self.ev, self.game, k // self.every - 1, self.n_fut
+                )  # fmt: skip
             )
 
     def record(self, rec: NullRecorder) -> None:
@@ -186,22 +190,25 @@ class _Kept:
         return Carry(F, inputs, states)
 
 
-def awake(system: System, game: int, rec: NullRecorder | None = None) -> GameResult:
+def awake(
+    system: System, hooks: Variants, game: int, rec: NullRecorder | None = None
+) -> GameResult:
     """One real game: T_startup NOOP frames (model only), then up to T agent steps (SPEC §6).
 
     The model learns every step (unless frozen); the agent accumulates evidence with the real
     reward, plus planning evidence when ``n_fut > 0``, and is updated at the end of the game.
     The result's ``carry`` holds what the dreams after the game need (:class:`Carry`).
+    ``hooks``: the run's variants (:mod:`biodream.variants`).
     """
-    cfg, ph, hooks = system.cfg, system.cfg.phases, system.variants
+    cfg, ph = system.cfg, system.cfg.phases
     rec = NullRecorder() if rec is None else rec
     on = game >= cfg.agent.start_learn
     learn_awake = on and cfg.agent.learn_awake
     # a dream that inherits F (SPEC §6a.2) needs the game's traces even without awake PG
     inherit = on and cfg.agent.learn_dream and ph.n_dreams > 0 and not ph.dream_reset_traces
     wants = learn_awake or inherit or hooks.wants_evidence(on)
-    ev = system.evidence(ph.T) if wants else None
-    planner = _Planner(system, game, ph.n_fut if on else 0, rec)
+    ev = system.evidence(ph.T, hooks.value_fn) if wants else None
+    planner = _Planner(system, hooks, game, ph.n_fut if on else 0, rec)
     kept = _Kept(hooks.keeps(on))
     xi, stats = _play(system, game, ev, planner, kept, rec)
     result = stats.result()
@@ -297,13 +304,14 @@ def _reset_e(system: System) -> None:
         mod.state = mod.state._replace(e=torch.zeros_like(mod.state.e))
 
 
-def imagine(system, xi, n, ev, u: Uniforms, rec=None, dreaming=False, source=None):
-    """n steps in the model's world (shared by dreams and planning): the agent acts on ξ, the
-    source moves ξ and gives the reward r (default :class:`ModelWorld`), evidence with the
-    credited r (hook ``credit``). ``dreaming``: the dream options (clip, e reset) and the
-    variants' rules of which steps count apply. Returns the trajectory (B, n+1, D) and Σ r."""
+def imagine(system, hooks: Variants, xi, ev, u: Uniforms, rec=None, dreaming=False, source=None):
+    """n steps in the model's world, n the rows of ``u.act`` (shared by dreams and planning):
+    the agent acts on ξ, the source moves ξ and gives the reward r (default
+    :class:`ModelWorld`), evidence with the credited r (hook ``credit`` of ``hooks``, the run's
+    variants). ``dreaming``: the dream options (clip, e reset) and the variants' rules of which
+    steps count apply. Returns the trajectory (B, n+1, D) and Σ r."""
     rec = NullRecorder() if rec is None else rec
-    ph, agent, hooks = system.cfg.phases, system.agent, system.variants
+    ph, agent, n = system.cfg.phases, system.agent, len(u.act)
     src = ModelWorld(system, ph.dream_clip or not dreaming) if source is None else source
     rules = (hooks.counters(system) if dreaming else []) + src.counters()
     live = torch.ones(system.B, dtype=torch.bool, device=system.device) if rules else None
@@ -329,7 +337,13 @@ def imagine(system, xi, n, ev, u: Uniforms, rec=None, dreaming=False, source=Non
 
 
 def plan(
-    system: System, xi: torch.Tensor, ev: PolicyEvidence | None, game: int, j: int, n_fut: int
+    system: System,
+    hooks: Variants,
+    xi: torch.Tensor,
+    ev: PolicyEvidence | None,
+    game: int,
+    j: int,
+    n_fut: int,
 ) -> torch.Tensor:
     """Plan j of this game: save both networks' state, imagine n_fut steps from the real ξ,
     restore the state (paper §Planning). Evidence goes to ``ev`` in its own trace."""
@@ -338,7 +352,7 @@ def plan(
     u_as, u_ms = system.spike_uniforms(n_fut, game, PLAN, j)
     if ev is not None:
         ev.begin()
-    traj, _ = imagine(system, xi, n_fut, ev, Uniforms(u_act, u_as, u_ms))
+    traj, _ = imagine(system, hooks, xi, ev, Uniforms(u_act, u_as, u_ms))
     system.agent.restore(saved[0])
     system.model.restore(saved[1])
     return traj
@@ -405,6 +419,7 @@ class Dreamt(NamedTuple):
 
 def dream(
     system: System,
+    hooks: Variants,
     game: int,
     k: int,
     rec: NullRecorder | None = None,
@@ -416,7 +431,7 @@ def dream(
     ``learning`` false (a game before start_learn): no evidence, and the update on G = 0 that
     ``agent.update_every_episode`` asks for (SPEC §6b.1). ``carry``: what the game (or the
     dream before) handed on, the traces F a dream inherits (``phases.dream_reset_traces``
-    false; None: F from 0)."""
+    false; None: F from 0). ``hooks``: the run's variants."""
     cfg, ph = system.cfg, system.cfg.phases
     rec = NullRecorder() if rec is None else rec
     system.agent.reset()
@@ -431,32 +446,31 @@ def dream(
         xi0, env_steps = _real_start(system, u_ms, rec)
     else:
         xi0, env_steps = _imagined_start(system, game, k, u_as, u_ms, rec), np.zeros(system.B)
-    ev = system.evidence(ph.T_dream) if cfg.agent.learn_dream and learning else None
+    ev = system.evidence(ph.T_dream, hooks.value_fn) if cfg.agent.learn_dream and learning else None
     inherit = ev is not None and not ph.dream_reset_traces
     F0 = None if carry is None else carry.F
     if ev is not None and inherit and F0 is not None:
         ev.carry_in(*F0)
     u = Uniforms(u_act, u_as, u_ms, ph.T_warmup)
-    traj, ret = imagine(system, xi0, ph.T_dream, ev, u, rec, dreaming=True)
-    F = F0 if ev is None else _dream_update(system, ev, F0)
+    traj, ret = imagine(system, hooks, xi0, ev, u, rec, dreaming=True)
+    F = F0 if ev is None else _dream_update(system, hooks, ev, F0)
     if ev is None and cfg.agent.update_every_episode:
-        hooks = system.variants
         system.agent.update_on_nothing(mask=hooks.dream_mask(), opt=hooks.optimizer(dream=True))
     rec.final(system, traj[:, -1])
     rec.weights(system, suffix=".end")
     return Dreamt(ret.cpu().numpy(), env_steps, F)
 
 
-def _dream_update(system: System, ev: PolicyEvidence, F0):
+def _dream_update(system: System, hooks: Variants, ev: PolicyEvidence, F0):
     """A dream's agent update where the hook ``dream_mask`` lets it; returns the traces F the
     next dream inherits: the dream's where it inherited ``F0`` (``F0`` kept where the update
     is masked off), else ``F0``."""
-    mask = system.variants.dream_mask()
+    mask = hooks.dream_mask()
     F = F0
     if not system.cfg.phases.dream_reset_traces:
         F = ev.traces()
         if mask is not None and F0 is not None:  # gated off: F stays
             m = mask.view(-1, 1, 1)
             F = (torch.where(m, F[0], F0[0]), torch.where(m, F[1], F0[1]))
-    system.agent.update(*ev.total(), mask=mask, opt=system.variants.optimizer(dream=True))
+    system.agent.update(*ev.total(), mask=mask, opt=hooks.optimizer(dream=True))
     return F

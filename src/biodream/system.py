@@ -1,18 +1,21 @@
 """The B realizations of the two-module network and their worlds (:class:`System`): it steps
-the worlds and holds the networks, the keyed random streams (:class:`Streams`) and the run's
-variants; the phases (:mod:`biodream.phases`) say what happens in a game, a dream, a plan.
+the worlds and the networks and holds what that needs: the worlds, the networks, the keyed
+random streams (:class:`Streams`), the input code and the range of ξ seen awake. The phases
+(:mod:`biodream.phases`) say what happens in a game, a dream, a plan; the run's research
+variants are a value of their own (:class:`biodream.hooks.Variants`) that the game loop
+builds and passes to the phases.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from .config import Config
-from .hooks import Variants
 from .inputs import InputCode, XiRange, n_inputs
 from .networks import Agent, Transition, WorldModel
 from .plasticity import PolicyEvidence
@@ -51,7 +54,13 @@ class Streams:
 
 @dataclass
 class System:
-    """B realizations of the two-module network and their worlds, advancing together."""
+    """B realizations of the two-module network and their worlds, advancing together.
+
+    It holds exactly: the config, the world spec and worlds, the agent and the world model,
+    the keyed streams, the device and dtype, the real interactions per realization, the
+    range of ξ seen awake (``xi_range``), whether the worlds are exact (``exact_world``),
+    and what it derives from the config (``input_code``, ``delta_clip``). Not the run's
+    variants: the phases receive them (``hooks``) from their caller."""
 
     cfg: Config
     spec: WorldSpec
@@ -66,8 +75,6 @@ class System:
     """What the realizations have seen of ξ awake: its range and the last game's ξ_0."""
     exact_world: bool = True
     """False once a resumed world could not be restored and restarted from its seed."""
-    variants: Variants = field(default_factory=Variants)
-    """The run's research variants behind their hooks (:mod:`biodream.variants` builds them)."""
 
     @classmethod
     def build(cls, cfg: Config, spec: WorldSpec, worlds: list[World]) -> System:
@@ -118,7 +125,7 @@ class System:
         )
 
     def with_cfg(self, cfg: Config) -> System:
-        """The same worlds, networks, streams, variants and ξ range (shared, not copied)
+        """The same worlds, networks, streams and ξ range (shared, not copied)
         under another config: what ``biodream diagnose`` runs its dream forms and plans on."""
         return dataclasses.replace(self, cfg=cfg)
 
@@ -133,9 +140,11 @@ class System:
                 out.append(None)
         return tuple(out)
 
-    def evidence(self, capacity: int) -> PolicyEvidence:
-        """Empty policy evidence for ``capacity`` agent steps, with the variants' value V(s̄)
-        where one gives it (hook ``value``)."""
+    def evidence(
+        self, capacity: int, value: Callable[[torch.Tensor], torch.Tensor] | None
+    ) -> PolicyEvidence:
+        """Empty policy evidence for ``capacity`` agent steps, with the value V(s̄) the
+        caller gives (the variants' hook ``value``: ``Variants.value_fn``), or None."""
         a = self.cfg.agent
         return PolicyEvidence(
             self.B,
@@ -146,7 +155,7 @@ class System:
             self.cfg.agent_fast,
             self.device,
             self.dtype,
-            value=self.variants.value if self.variants.has_value else None,
+            value=value,
         )
 
     def reset_worlds(self) -> torch.Tensor:

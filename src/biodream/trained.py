@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from . import variants
 from .config import Config
 from .networks import STATE_TENSORS
 from .phases import System, awake, dream
@@ -78,11 +79,12 @@ def agent_frames(run_dir: Path | str, n_frames: int, seed: int) -> np.ndarray:
     cfg = read_config(run_dir)
     one = frozen(cfg, {"realizations": 1, "record": [], "seed": seed}, n_dreams=0, n_fut=0)
     system, _ = trained_system(run_dir, one, 0)
+    hooks = variants.build(system)
     out: list[np.ndarray] = []
     game = 0
     while len(out) < n_frames:
         rec = Recorder()
-        awake(system, game, rec)
+        awake(system, hooks, game, rec)
         out += [to_gray(f) for f in rec.steps["frame"][cfg.phases.T_startup :]]
         game += 1
     return np.stack(out[:n_frames])
@@ -139,7 +141,7 @@ def watched_game(run_dir: Path, realization: int = 0, cfg: Config | None = None)
     b = check_realization(run_dir, cfg, realization)
     one = watch_config(cfg, realization)
     system, source = trained_system(run_dir, one, b)
-    real, imagined = Recorder(), Recorder()
-    carry = awake(system, cfg.games, real).carry
-    dream(system, cfg.games, 0, imagined, carry=carry)
+    real, imagined, hooks = Recorder(), Recorder(), variants.build(system)
+    carry = awake(system, hooks, cfg.games, real).carry
+    dream(system, hooks, cfg.games, 0, imagined, carry=carry)
     return WatchedGame(one, system, source, cfg.games, real, imagined)

@@ -30,6 +30,7 @@ from .checkpoints import (  # noqa: F401  (re-exported: the old names stay impor
     save_weights,
 )
 from .config import Config
+from .hooks import Variants
 from .networks import STATE_TENSORS
 from .phases import GameResult, Streams, System, awake, dream
 from .recording import Recorder
@@ -42,8 +43,16 @@ class TrainingDiverged(RuntimeError):
     """Weights became NaN or infinite; the last good checkpoint is kept."""
 
 
+def build_run(cfg: Config) -> tuple[System, Variants]:
+    """What a run of ``cfg`` steps and what changes its phases: :func:`build_system` and the
+    run's variants (:func:`biodream.variants.build`), which the phases take as ``hooks``."""
+    system = build_system(cfg)
+    return system, variants.build(system)
+
+
 def build_system(cfg: Config) -> System:
-    """The B realizations of ``cfg``: worlds seeded from (seed, realization), networks."""
+    """The B realizations of ``cfg``: worlds seeded from (seed, realization), networks (not
+    the run's variants: :func:`build_run`)."""
     torch.set_flush_denormal(cfg.flush_denormal)  # process-wide; a no-op where unsupported
     streams = Streams(cfg.seed, [cfg.realization_offset + b for b in range(cfg.realizations)])
     _check_memory(cfg)
@@ -60,7 +69,6 @@ def build_system(cfg: Config) -> System:
         raise RunError(
             f"cannot allocate the networks ({msg}); lower agent.N/model.N or -B"
         ) from None
-    system.variants = variants.build(system)
     return system
 
 
@@ -150,34 +158,35 @@ def _check_finite(system: System, game: int) -> None:
                 )
 
 
-def play_game(system: System, game: int, run: RunDir | None = None):
+def play_game(system: System, hooks: Variants, game: int, run: RunDir | None = None):
     """One awake game and its dreams (each handing the next the carry, :class:`Carry`), then
-    the variants' dreams (hook ``dream_more``); records the game (and its first dream) if
-    asked. Returns the game's result and the Σ r of its dreams (None: no dream)."""
+    the variants' dreams (hook ``dream_more`` of ``hooks``, the run's variants); records the
+    game (and its first dream) if asked. Returns the game's result and the Σ r of its dreams
+    (None: no dream)."""
     cfg, ph = system.cfg, system.cfg.phases
     records = run.records if run is not None and game in cfg.record else None
     root = run.path if run is not None else None
     rec = Recorder() if records is not None else None
-    res = awake(system, game, rec)
+    res = awake(system, hooks, game, rec)
     if rec is not None and records is not None:
         rec.save(records / f"game_{game}.npz", root)
     learning = game >= cfg.agent.start_learn
     early = ph.n_dreams and cfg.agent.update_every_episode  # dreams from game 0 (SPEC §6b.1)
-    if not ((ph.n_dreams or system.variants.more_dreams) and (learning or early)):
+    if not ((ph.n_dreams or hooks.more_dreams) and (learning or early)):
         return res, None
     dream_ret = np.zeros(cfg.realizations)
     res.dream_env_steps = np.zeros(cfg.realizations, np.int64)
     carry = res.carry
     for k in range(ph.n_dreams):
         drec = Recorder() if records is not None and k == 0 else None
-        d = dream(system, game, k, drec, learning=learning, carry=carry)
+        d = dream(system, hooks, game, k, drec, learning=learning, carry=carry)
         carry = carry._replace(F=d.F)
         dream_ret += d.ret
         res.dream_env_steps += d.env_steps.astype(np.int64)
         if drec is not None and records is not None:
             drec.save(records / f"dream_{game}.npz", root)
     if learning:  # e.g. short dreams from real states (phases.dream_branch)
-        system.variants.dream_more(system, game, carry, res, dream_ret)
+        hooks.dream_more(system, game, carry, res, dream_ret)
     return res, dream_ret
 
 
@@ -199,7 +208,7 @@ def train(
     if run.done:
         return run.path
     check_plan(cfg)
-    system = build_system(cfg)  # a bad world option fails here, before anything is written
+    system, hooks = build_run(cfg)  # a bad world option fails here, before anything is written
     for w in system.worlds:
         if hasattr(w, "trust_pickle"):
             w.trust_pickle = trust_pickle
@@ -207,7 +216,7 @@ def train(
         run = RunDir.create(run.path, cfg, resume=resume, write=False)  # again, locked
         if run.done:
             return run.path
-        return _play_games(run, system, progress, resume, on_rows, trust_pickle)
+        return _play_games(run, system, hooks, progress, resume, on_rows, trust_pickle)
 
 
 def check_plan(cfg: Config) -> None:
@@ -221,14 +230,16 @@ def check_plan(cfg: Config) -> None:
         )
 
 
-def _play_games(run: RunDir, system: System, progress, resume, on_rows, trust_pickle) -> Path:
+def _play_games(
+    run: RunDir, system: System, hooks: Variants, progress, resume, on_rows, trust_pickle
+) -> Path:
     """The games of :func:`train`, under the run's lock."""
     cfg = run.cfg
     for sub in (run.checkpoint, run.records):  # refused before any game, not after one
         if os.path.islink(sub) or (os.path.lexists(sub) and not sub.is_dir()):
             raise RunError(f"{sub}: a link or a file, not a folder; damaged run (remove it)")
     run.write_config()
-    start = load_checkpoint(run, system, trust_pickle) if resume else 0
+    start = load_checkpoint(run, system, hooks, trust_pickle) if resume else 0
     run.truncate_metrics(start, run.checkpoint_meta.get("metrics_sha256"))
     if os.path.lexists(run.path / "DONE"):  # one that the run does not back (checked above)
         os.unlink(run.path / "DONE")
@@ -257,7 +268,7 @@ def _play_games(run: RunDir, system: System, progress, resume, on_rows, trust_pi
     game = start
     try:
         for game in range(start, cfg.games):
-            res, dream_ret = play_game(system, game, run)
+            res, dream_ret = play_game(system, hooks, game, run)
             _check_finite(system, game)
             rows = game_rows(cfg, system, game, res, dream_ret)
             run.append_metrics(rows)
@@ -269,7 +280,7 @@ def _play_games(run: RunDir, system: System, progress, resume, on_rows, trust_pi
                 bar.set_postfix(reward=f"{np.mean(recent):+.2f}")
             stopping = stop["now"]  # read once: a Ctrl-C from here on stops after the next game
             if (game + 1) % cfg.checkpoint_every == 0 or game + 1 == cfg.games or stopping:
-                save_checkpoint(run, system, game + 1)
+                save_checkpoint(run, system, hooks, game + 1)
                 clock.write(game + 1)
             if stopping:
                 raise KeyboardInterrupt

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from ..hooks import Variant
+from ..hooks import Variant, Variants
 from ..phases import ACTION, BRANCH, XI0, Carry, System, Uniforms, _u, imagine
 from ..recording import NullRecorder
 
@@ -102,29 +102,35 @@ class _Trace(NullRecorder):
 
 
 def branch(
-    system: System, game: int, k: int, carry: Carry, result=None, trace: dict | None = None
+    system: System,
+    hooks: Variants,
+    game: int,
+    k: int,
+    carry: Carry,
+    result=None,
+    trace: dict | None = None,
 ) -> np.ndarray:
-    """Branched dream k after game ``game`` (module docstring). A source that steps the
+    """Branched dream k after game ``game`` (module docstring), under the run's variants
+    ``hooks``. A source that steps the
     emulator adds its steps to ``result.dream_sim_steps`` (a
     :class:`biodream.phases.GameResult`) when given. ``trace``, if a dict, receives the
     dream's steps (:class:`_Trace`, and the source's own entries) and ``start`` (the agent
     step j of each realization). Returns the credited Σ r (B,)."""
     cfg, ph = system.cfg, system.cfg.phases
     st = branch_start(system, game, k, carry)
-    ev = system.evidence(ph.T_branch) if cfg.agent.learn_dream else None
-    src = system.variants.source(system, st, carry)
+    ev = system.evidence(ph.T_branch, hooks.value_fn) if cfg.agent.learn_dream else None
+    src = hooks.source(system, st, carry)
     rec = None if trace is None else _Trace(trace)
     try:
         if src is not None:
             src.trace = trace
-        _, ret = imagine(system, st.xi, ph.T_branch, ev, st.u, rec, dreaming=True, source=src)
+        _, ret = imagine(system, hooks, st.xi, ev, st.u, rec, dreaming=True, source=src)
     finally:
         if src is not None:
             src.close(result)
     if trace is not None:
         trace["start"] = st.j
     if ev is not None:
-        hooks = system.variants
         system.agent.update(*ev.total(), mask=hooks.dream_mask(), opt=hooks.optimizer(dream=True))
     return ret.cpu().numpy()
 
@@ -139,9 +145,9 @@ class Branch(Variant):
     def keeps(self, on: bool) -> set[str]:
         return {"inputs"} if on else set()
 
-    def dream_more(self, system, game, carry, result, ret) -> None:
+    def dream_more(self, system, hooks, game, carry, result, ret) -> None:
         for k in range(self.n):
-            ret += branch(system, game, k, carry, result)
+            ret += branch(system, hooks, game, k, carry, result)
 
 
 def make(system) -> Branch | None:

@@ -35,7 +35,7 @@ class Critic(Variant):
     def wants_evidence(self, on: bool) -> bool:
         return True
 
-    def after_game(self, system, ev, result, on: bool) -> None:
+    def after_game(self, system, hooks, ev, result, on: bool) -> None:
         if ev is None or ev.n == 0:
             return
         self.opt.grads["R_V"].copy_(ev.value_gradient(self.lam_V))

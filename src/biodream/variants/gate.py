@@ -21,7 +21,7 @@ class Gate(Variant):
         self.errors = np.zeros((self.B, 0))  # model_xi_error per game
         self.open = np.ones(self.B, bool)
 
-    def after_game(self, system, ev, result, on: bool) -> None:
+    def after_game(self, system, hooks, ev, result, on: bool) -> None:
         self.note(result.model_xi_error)
 
     def note(self, model_xi_error: np.ndarray) -> None:

@@ -16,10 +16,10 @@ class Replay(Variant):
     def wants_evidence(self, on: bool) -> bool:
         return on
 
-    def after_game(self, system, ev, result, on: bool) -> None:
+    def after_game(self, system, hooks, ev, result, on: bool) -> None:
         if not on or ev is None:
             return
-        G, opt = ev.total(), system.variants.optimizer(dream=True)
+        G, opt = ev.total(), hooks.optimizer(dream=True)
         for _ in range(self.n):
             system.agent.update(*G, opt=opt)
 
