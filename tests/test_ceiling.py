@@ -75,7 +75,7 @@ def test_a_restored_ale_branch_replays_bit_for_bit():
     saved = w.clone_state()
     for a in rng.integers(0, 3, 150).tolist():
         w.step(a)
-    assert not np.array_equal(w._ale.getRAM(), twin._ale.getRAM())  # the branch went elsewhere
+    assert not np.array_equal(w.ram(), twin.ram())  # the branch went elsewhere
     w.restore_state(saved)
     scored = 0
     for a in acts[60:260]:
@@ -83,7 +83,7 @@ def test_a_restored_ale_branch_replays_bit_for_bit():
         np.testing.assert_array_equal(x, y)
         assert (r, d) == (s, e)
         scored += r != 0
-    np.testing.assert_array_equal(w._ale.getRAM(), twin._ale.getRAM())
+    np.testing.assert_array_equal(w.ram(), twin.ram())
     np.testing.assert_array_equal(w.frame(), twin.frame())
     assert w.get_state() == twin.get_state()
     assert scored > 0
@@ -95,7 +95,7 @@ def test_a_restored_ale_branch_replays_bit_for_bit():
         (x, r, d), (y, s, e) = other.step(a), w.step(a)
         np.testing.assert_array_equal(x, y)
         assert (r, d) == (s, e)
-        np.testing.assert_array_equal(other._ale.getRAM(), w._ale.getRAM())
+        np.testing.assert_array_equal(other.ram(), w.ram())
 
 
 def test_r_star_before_is_the_models_reward_trace():
@@ -202,7 +202,7 @@ def test_each_condition_changes_only_what_it_names(traces):
         for b in range(system.B):
             fresh = make_world("pong-ram", 123)
             fresh.restore_state(states[int(te["start"][b])][b])
-            np.testing.assert_array_equal(te["xi"][0][b], fresh._xi)
+            np.testing.assert_array_equal(te["xi"][0][b], fresh.xi)
             for i, a in enumerate(np.stack(te["action"])[:, b]):
                 x, r, _ = fresh.step(int(a))
                 np.testing.assert_array_equal(x, te["xi_true"][i][b])

@@ -27,7 +27,8 @@ def _report():
 
 def _panel(learner="lr x2, 1 replays"):
     return panels.ceiling_confirmation(
-        (CEILING, panels._CEILING[CEILING]), (learner, panels._SWEEP[learner])
+        (CEILING, panels.PANELS["ceiling-screening"].conditions[CEILING]),
+        (learner, panels.PANELS["learner-sweep"].conditions[learner]),
     )
 
 

@@ -286,7 +286,7 @@ def test_sparse_input_equals_the_dense_product(module, n_fut, learning):
             carry = awake(sys, hooks, g).carry
             rates.append(float(net.state.s_bar.mean()))
             dream(sys, hooks, g, 0, carry=carry)
-        assert (net._W_T is not None) == (kernel == "sparse")  # the recursion ran
+        assert (net.W_T is not None) == (kernel == "sparse")  # the recursion ran
         out[kernel] = _weights(sys)
     assert max(rates) > 0.01  # the module spiked: the gather had work
     name = "W" if module == "agent" else "MW"

@@ -628,7 +628,8 @@ def test_the_registered_confirmation_is_the_selection():
 
 
 def test_fig2d_with_a_variant_learns_only_in_the_variants_dreams():
-    p = panels.dream_only("10 short dreams of 5", panels._DREAM_VARIANTS["10 short dreams of 5"])
+    v = "10 short dreams of 5"
+    p = panels.dream_only(v, PANELS["dream-variants"].conditions[v])
     base, variant = (condition_config(p, label) for label in p.conditions)
     assert not base.agent.learn_awake and base.phases.n_dreams == 1  # the fig2d condition
     assert (

@@ -236,7 +236,7 @@ def test_pong_pixels_projection_and_draw():
     assert abs(F.mean()) < 0.005 and abs(F.var() - 0.1) < 0.003
     assert not np.array_equal(F, RandomProjection(33600, 4, seed=1).F)
     w = make_world("pong-pixels", 5)
-    np.testing.assert_array_equal(w._encoder.F, F)  # F does not depend on the env seed
+    np.testing.assert_array_equal(w.encoder.F, F)  # F does not depend on the env seed
     xi = w.reset()
     x = w.pixels()
     assert x.shape == (33600,) and x.dtype == bool and 3000 < x.sum() < 6000
@@ -455,7 +455,7 @@ def test_conv_encoder_codes_a_frame_alike_alone_or_among_others(one_thread, pool
     layer would differ: its max |Δ| is asserted > 0, so the check can fail), at pool 1 on
     the batched path and at pool 2 on the per-frame fallback."""
     model = ConvAutoencoder(pool=pool, generator=torch.Generator().manual_seed(0)).eval()
-    assert model._batchable == (pool == 1)
+    assert model.batchable == (pool == 1)
     x = torch.rand(5, 210 * 160, generator=torch.Generator().manual_seed(1))
     with torch.no_grad():
         alone = torch.cat([model.encode(x[i : i + 1]) for i in range(5)])

@@ -144,8 +144,8 @@ class SpikingModule:
         self.no_rec = c.w_std == 0 and c.lr_W == 0
         """W = 0 at init and never learned: W ŝ = 0 exactly, the product is skipped."""
         self.sparse = False  # W ŝ by its recursion while W is fixed (subclasses decide)
-        self._W_T: torch.Tensor | None = None  # Wᵀ contiguous, for the sparse input
-        self._W_T_key: tuple[int, ...] = ()  # the _w_key() of the W that _W_T was made from
+        self.W_T: torch.Tensor | None = None  # Wᵀ contiguous for the sparse input; None until used
+        self._W_T_key: tuple[int, ...] = ()  # the _w_key() of the W that W_T was made from
         self._Ws_hat_key: tuple[int, ...] | None = None  # _w_key() when state.Ws_hat was made
         self._n_updates = 0  # bumped by every learning step on W
         self.state = self.reset()
@@ -178,10 +178,10 @@ class SpikingModule:
             Ws_hat = torch.zeros(self.B, self.N, device=self.device, dtype=self.dtype)
         elif self.sparse and Ws_hat is None and self._Ws_hat_key in (None, key):
             if self._W_T_key != key and self._Ws_hat_key == key:
-                self._W_T = self.W.transpose(1, 2).contiguous()
+                self.W_T = self.W.transpose(1, 2).contiguous()
                 self._W_T_key = key
-            if self._W_T_key == key and self._W_T is not None:
-                Ws_hat = recurrent_input(self.state, self._W_T, self.lif)
+            if self._W_T_key == key and self.W_T is not None:
+                Ws_hat = recurrent_input(self.state, self.W_T, self.lif)
         self._Ws_hat_key = key
         I = bmm(self.W_in, x.unsqueeze(-1)).squeeze(-1)
         if self.c.substeps > 1:

@@ -89,6 +89,8 @@ class AtariWorld(World):
     """The agent's actions: (name, index into the game's ALE minimal action set)."""
     reset_noops: ClassVar[int] = 0
     """NOOP steps taken inside ``reset()`` before ξ_0 is read."""
+    _encoder: Encoder
+    """Set by each subclass: observation → ξ (:attr:`encoder`)."""
 
     def __init__(
         self, seed: int, spec: WorldSpec, sticky: float = STICKY, frameskip: int = FRAMESKIP
@@ -160,6 +162,21 @@ class AtariWorld(World):
     def _observe_many(cls, worlds: Sequence[AtariWorld]) -> list[np.ndarray]:
         """ξ of each world (default: ``_observe`` one by one)."""
         return [w._observe() for w in worlds]
+
+    @property
+    def xi(self) -> np.ndarray:
+        """ξ now (D,), a copy: what the last reset or step returned."""
+        return self._xi.copy()
+
+    @property
+    def encoder(self) -> Encoder:
+        """What turns the observation into ξ: the identity on Pong's RAM bytes, Pong's random
+        projection of the pixels, Boxing's autoencoder code."""
+        return self._encoder
+
+    def ram(self) -> np.ndarray:
+        """The console's 128 bytes of RAM now, a copy (uint8)."""
+        return self._ale.getRAM().copy()
 
     def frame(self) -> np.ndarray:
         """The real screen, RGB (210, 160, 3) uint8."""
@@ -472,6 +489,7 @@ class BoxingPixels(AtariWorld):
 
     game = "boxing"
     actions = BOXING_ACTIONS
+    _encoder: AutoencoderEncoder
 
     def __init__(
         self,

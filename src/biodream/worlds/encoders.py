@@ -280,7 +280,7 @@ class ConvAutoencoder(_Centred):
         pooling = [nn.AvgPool2d(self.pool)] if self.pool > 1 else []
         # each image's feature maps fill whole SIMD vectors: elementwise ops then round an
         # image's entries alike whatever the batch (see encode_rows)
-        self._batchable = all(
+        self.batchable = all(
             (c[k] * (H // self.pool >> (k + 1)) * (W // self.pool >> (k + 1))) % 64 == 0
             for k in range(4)
         )
@@ -323,7 +323,7 @@ class ConvAutoencoder(_Centred):
         threads the work split depends on n, and each frame is encoded alone (also when an
         image's feature maps are not whole multiples of 64 entries, where vectorised loops
         would leave a remainder at a place that depends on n)."""
-        if x.shape[0] <= 1 or torch.get_num_threads() != 1 or not self._batchable:
+        if x.shape[0] <= 1 or torch.get_num_threads() != 1 or not self.batchable:
             return super().encode_rows(x)
         layers = list(self.encoder.children())
         h = ((x - self.input_mean) / self.input_scale).reshape(-1, self.n_in)
