@@ -10,6 +10,7 @@ from biodream.worlds import WORLDS, WorldError, atari, make_world
 from biodream.worlds.encoder_training import (
     TEST_SEED_OFFSET,
     VAL_SEED_OFFSET,
+    EncoderRecipe,
     collect_frames,
     mean_frame,
     mean_frame_mse,
@@ -47,10 +48,8 @@ def _same(a, b):
 def tiny_encoder(tmp_path_factory):
     """A small Boxing autoencoder (33600-8-4-8-33600), trained in about a second."""
     out = tmp_path_factory.mktemp("enc") / "boxing"
-    train_encoder(
-        "boxing", out, frames=64, epochs=1, seed=0, hidden=(8,), code=4, progress=False,
-        arch="paper",
-    )  # fmt: skip
+    recipe = EncoderRecipe(frames=64, epochs=1, seed=0, hidden=(8,), code=4, arch="paper")
+    train_encoder(recipe, out, progress=False)
     return out
 
 
@@ -58,10 +57,10 @@ def tiny_encoder(tmp_path_factory):
 def small_encoder(tmp_path_factory):
     """A 33600-16-4-16-33600 autoencoder on 160 frames, 2 epochs (a few seconds); metrics."""
     out = tmp_path_factory.mktemp("enc") / "small"
-    metrics = train_encoder(
-        "boxing", out, frames=160, epochs=2, seed=1, hidden=(16,), code=4, progress=False,
-        held_out=32, patience=2, arch="paper",
-    )  # fmt: skip
+    recipe = EncoderRecipe(
+        frames=160, epochs=2, seed=1, hidden=(16,), code=4, held_out=32, patience=2, arch="paper"
+    )
+    metrics = train_encoder(recipe, out, progress=False)
     return out, metrics
 
 
@@ -376,13 +375,15 @@ def test_a_boxing_run_records_which_encoder_it_used(small_encoder, tmp_path):
 )
 def test_encoder_train_bad_input_is_one_line(tmp_path, kw, fragment):
     with pytest.raises(WorldError) as err:
-        train_encoder(**{"out": tmp_path / "e", "frames": 64, "progress": False, **kw})
+        train_encoder(EncoderRecipe(**{"frames": 64, **kw}), tmp_path / "e", progress=False)
     assert fragment in str(err.value) and "\n" not in str(err.value)
     assert not (tmp_path / "e").exists()
 
 
-def test_encoder_train_command_and_function_share_their_defaults():
-    """One recipe: ``biodream encoder train``'s defaults are ``train_encoder``'s."""
+def test_encoder_train_command_and_recipe_share_their_defaults():
+    """One recipe: ``biodream encoder train``'s defaults are :class:`EncoderRecipe`'s and
+    ``train_encoder``'s."""
+    import dataclasses
     import inspect
 
     from biodream.cli import build_parser
@@ -391,10 +392,12 @@ def test_encoder_train_command_and_function_share_their_defaults():
 
     assert CLI_CHANNELS == CONV_CHANNELS
     a = vars(build_parser().parse_args(["encoder", "train"]))
+    fields = {f.name: f.default for f in dataclasses.fields(EncoderRecipe)}
+    shared = set(a) & set(fields)
+    assert len(shared) >= 15, sorted(shared)
+    assert {k: a[k] for k in shared} == {k: fields[k] for k in shared}
     params = inspect.signature(train_encoder).parameters
-    shared = set(a) & set(params)
-    assert len(shared) >= 17, sorted(shared)
-    assert {k: a[k] for k in shared} == {k: params[k].default for k in shared}
+    assert a["device"] == params["device"].default
     assert a["no_progress"] is not params["progress"].default
 
 

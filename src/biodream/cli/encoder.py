@@ -116,7 +116,7 @@ def channel_counts(text: str) -> tuple[int, ...]:
 
 def run(a: argparse.Namespace) -> int:
     from ..worlds.atari import default_encoder_dir
-    from ..worlds.encoder_training import train_encoder
+    from ..worlds.encoder_training import EncoderRecipe, train_encoder
 
     set_threads(a.threads)
     check_device(C.resolve(device=a.device))
@@ -132,27 +132,24 @@ def run(a: argparse.Namespace) -> int:
             "test": agent_frames(a.agent_run, n_test, a.seed + TEST_SEED_OFFSET),
         }
     out = a.out if a.out is not None else str(default_encoder_dir(a.arch))
-    train_encoder(
+    recipe = EncoderRecipe(
         world=a.world,
-        out=out,
         frames=a.frames,
         epochs=a.epochs,
         seed=a.seed,
-        device=a.device,
-        progress=not a.no_progress,
         code_activation=a.code_activation,
         arch=a.arch,
         patience=a.patience,
         batch_size=a.batch_size,
         lr=a.lr,
         init=a.init,
-        agent=agent,
         pool=a.pool,
         held_out=a.held_out,
         max_repeat=a.max_repeat,
         channels=a.channels,
         activation=a.activation,
     )
+    train_encoder(recipe, out, device=a.device, progress=not a.no_progress, agent=agent)
     if Path(out).expanduser().resolve() == default_encoder_dir(a.arch).resolve():
         print(f"encoder saved in {out}  (where --world boxing-pixels looks for it)")
     else:

@@ -3,7 +3,7 @@
 The worlds only *load* an encoder (:func:`biodream.worlds.encoders.load_encoder`); this
 module is the one that makes it, so it may import the worlds and not the other way round.
 
-Recipe (:func:`train_encoder`, what ``biodream encoder train`` runs):
+Recipe (:class:`EncoderRecipe`, run by :func:`train_encoder`, what ``biodream encoder train`` runs):
 
 - frames: gray (210, 160) uint8 screens of a random policy that holds each uniformly drawn
   action for 1..``max_repeat`` steps (frameskip 4, sticky actions 0.25), so that the boxers
@@ -39,6 +39,7 @@ import json
 import math
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -395,84 +396,125 @@ def save_strip(path: Path, model: AnyAutoencoder, frames: np.ndarray) -> Path:
 # --------------------------------------------------------------------------- the recipe
 
 
+@dataclass(frozen=True)
+class EncoderRecipe:
+    """How an encoder is trained (the module doc's recipe): ``biodream encoder train``'s
+    options, with its defaults. ``frames`` training frames (env seed ``seed``),
+    ``held_out`` validation and ``held_out`` test frames (None: 10 % of ``frames``, at
+    least 16; env seeds ``seed + VAL_SEED_OFFSET`` and ``seed + TEST_SEED_OFFSET``), at most
+    ``epochs`` epochs of Adam (``lr``, ``batch_size``), early stopping after ``patience``;
+    the random policy holds an action 1..``max_repeat`` steps. The net: ``arch`` paper
+    (fully connected, ``hidden``) or conv (``channels``, ``activation``, input ``pool``),
+    a ``code``-unit code with ``code_activation``; ``init``: an encoder folder to start
+    from."""
+
+    world: str = "boxing"
+    frames: int = 10_000
+    epochs: int = 15
+    seed: int = 0
+    batch_size: int = 64
+    lr: float = 1e-3
+    hidden: tuple[int, ...] = (128, 64)
+    code: int = 36
+    code_activation: str = "linear"
+    arch: str = "conv"
+    channels: tuple[int, ...] = CONV_CHANNELS
+    held_out: int | None = None
+    patience: int = 5
+    max_repeat: int = 8
+    activation: str = "elu"
+    pool: int = 1
+    init: str | Path | None = None
+
+    def check(self) -> tuple[str, int]:
+        """Refuse, in one line (:class:`WorldError`), a recipe that cannot train; its Atari
+        game and the held-out frames of each of the validation and test streams."""
+        if self.frames < MIN_FRAMES:
+            raise WorldError(
+                f"--frames {self.frames}: too few to train an encoder (at least {MIN_FRAMES})"
+            )
+        if self.arch not in ARCHS:
+            raise WorldError(f"unknown encoder arch {self.arch!r} (valid: {', '.join(ARCHS)})")
+        if self.code_activation not in CODE_ACTIVATIONS:
+            raise WorldError(
+                f"unknown code activation {self.code_activation!r} "
+                f"(valid: {', '.join(CODE_ACTIVATIONS)})"
+            )
+        if self.pool not in CONV_POOLS or (self.pool != 1 and self.arch != "conv"):
+            raise WorldError(f"--pool {self.pool}: the conv arch's input pooling, one of "
+                             f"{', '.join(map(str, CONV_POOLS))}")  # fmt: skip
+        game = game_of(self.world)
+        n_held = (
+            int(self.held_out)
+            if self.held_out is not None
+            else max(16, round(HELD_OUT_FRACTION * self.frames))
+        )
+        if n_held < 1:
+            raise WorldError(f"held_out {self.held_out}: at least 1 frame is needed")
+        return game, n_held
+
+
 def train_encoder(
-    world: str = "boxing",
+    recipe: EncoderRecipe | None = None,
     out: str | Path | None = None,
-    frames: int = 10_000,
-    epochs: int = 15,
-    seed: int = 0,
-    batch_size: int = 64,
-    lr: float = 1e-3,
-    hidden: tuple[int, ...] = (128, 64),
-    code: int = 36,
     device: str = "cpu",
     progress: bool = True,
-    code_activation: str = "linear",
-    arch: str = "conv",
-    channels: tuple[int, ...] = CONV_CHANNELS,
-    held_out: int | None = None,
-    patience: int = 5,
-    max_repeat: int = 8,
-    activation: str = "elu",
-    init: str | Path | None = None,
     agent: dict[str, Any] | None = None,
-    pool: int = 1,
 ) -> dict[str, Any]:
-    """Collect frames of ``world``, train (see the module doc), save to ``out``, report.
-
-    What ``biodream encoder train`` runs, with its defaults (``out`` None: where the pixel
-    worlds look, :func:`biodream.worlds.atari.default_encoder_dir` of ``arch``).
-    ``frames`` training frames (env seed ``seed``), ``held_out`` validation and ``held_out``
-    test frames (default 10 % of ``frames``, at least 16; env seeds ``seed + VAL_SEED_OFFSET``
-    and ``seed + TEST_SEED_OFFSET``), at most ``epochs`` epochs. ``agent``: frames of a
-    trained agent's games to add, ``{"run": its run dir, "train": (n, H, W) uint8, "test":
-    (m, H, W) uint8}`` (from :func:`biodream.watch.agent_frames`, held-out games from another
-    env seed): the train frames join the random-policy ones, the test frames get their own
-    held-out metrics (``held_out_agent``). Prints and returns the held-out metrics (also in
-    ``out/metrics.json`` and the encoder's metadata). Bad input: a one-line :class:`WorldError`.
+    """Collect frames, train an encoder by ``recipe`` (default :class:`EncoderRecipe`),
+    save it to ``out``, report: what ``biodream encoder train`` runs (``out`` None: where
+    the pixel worlds look, :func:`biodream.worlds.atari.default_encoder_dir` of the arch).
+    ``agent``: frames of a trained agent's games to add, ``{"run": its run dir, "train":
+    (n, H, W) uint8, "test": (m, H, W) uint8}`` (from :func:`biodream.watch.agent_frames`,
+    held-out games from another env seed): the train frames join the random-policy ones,
+    the test frames get their own held-out metrics (``held_out_agent``). Prints and returns
+    the held-out metrics (also in ``out/metrics.json`` and the encoder's metadata). Bad
+    input: a one-line :class:`WorldError`.
     """
+    r = recipe if recipe is not None else EncoderRecipe()
+    arch, seed, init = r.arch, r.seed, r.init
     if out is None:
         out = default_encoder_dir(arch)
-    game, n_held = _check_recipe(world, frames, arch, code_activation, pool, held_out)
-    if code_activation == "relu":
+    game, n_held = r.check()
+    if r.code_activation == "relu":
         print("note: a ReLU code can leave dead code units (--code-activation linear avoids it)")
     check_encoder_out(Path(out))  # before the (long) training, not after it
     seeds = {"train": seed, "val": seed + VAL_SEED_OFFSET, "test": seed + TEST_SEED_OFFSET}
     origin = provenance()  # the code that runs: read before the (long) training
     start = load_encoder(init)[0] if init is not None else None
     t0 = time.perf_counter()
-    data = _frames(game, seeds, frames, n_held, max_repeat, agent)
+    data = _frames(game, seeds, r.frames, n_held, r.max_repeat, agent)
     t1 = time.perf_counter()
-    shape = {"hidden": hidden} if arch == "paper" else {"channels": channels, "pool": pool}
-    model_kw: dict[str, Any] = {"code": code, "code_activation": code_activation, **shape}
+    shape = {"hidden": r.hidden} if arch == "paper" else {"channels": r.channels, "pool": r.pool}
+    model_kw: dict[str, Any] = {"code": r.code, "code_activation": r.code_activation, **shape}
     if arch != "paper":
-        model_kw["activation"] = activation
+        model_kw["activation"] = r.activation
     model, history = train_autoencoder(
-        data["train"], data["val"], arch, epochs, batch_size, lr, seed, patience, progress,
-        device, start, **model_kw,
+        data["train"], data["val"], arch, r.epochs, r.batch_size, r.lr, seed, r.patience,
+        progress, device, start, **model_kw,
     )  # fmt: skip
     t2 = time.perf_counter()
     metrics = held_out_metrics(model, data["train"], data["test"])
     metrics["val_mse"] = history["val_mse"][history["best_epoch"] - 1]
-    recipe = {
-        "world": world,
+    record = {
+        "world": r.world,
         "game": game,
         "arch": arch,
         "sizes": model.sizes(),
-        "frames": frames,
+        "frames": r.frames,
         "held_out_frames": n_held,
         "env_seeds": seeds,
         "seed": seed,
-        **_policy(max_repeat, agent),
-        **_training(model, history, epochs, patience, batch_size, lr),
+        **_policy(r.max_repeat, agent),
+        **_training(model, history, r.epochs, r.patience, r.batch_size, r.lr),
         "init": None if init is None else str(init),
         "collect_s": round(t1 - t0, 2),
         "train_s": round(t2 - t1, 2),
     }
     if agent is not None:
-        recipe["held_out_agent"] = held_out_metrics(model, data["train"], agent["test"])
-    path = _save(out, model, recipe, history, metrics, origin, data)
-    _report(path, model, recipe, history, metrics, agent)
+        record["held_out_agent"] = held_out_metrics(model, data["train"], agent["test"])
+    path = _save(out, model, record, history, metrics, origin, data)
+    _report(path, model, record, history, metrics, agent)
     return metrics
 
 
@@ -493,29 +535,6 @@ def _frames(
     if agent is not None:  # the states a trained agent reaches, beside the random policy's
         data["train"] = np.concatenate([data["train"], agent["train"]])
     return data
-
-
-def _check_recipe(
-    world: str, frames: int, arch: str, code_activation: str, pool: int, held_out: int | None
-) -> tuple[str, int]:
-    """Refuse, in one line, a recipe that cannot train; its Atari game and the held-out
-    frames of each of the validation and test streams."""
-    if frames < MIN_FRAMES:
-        raise WorldError(f"--frames {frames}: too few to train an encoder (at least {MIN_FRAMES})")
-    if arch not in ARCHS:
-        raise WorldError(f"unknown encoder arch {arch!r} (valid: {', '.join(ARCHS)})")
-    if code_activation not in CODE_ACTIVATIONS:
-        raise WorldError(
-            f"unknown code activation {code_activation!r} (valid: {', '.join(CODE_ACTIVATIONS)})"
-        )
-    if pool not in CONV_POOLS or (pool != 1 and arch != "conv"):
-        raise WorldError(f"--pool {pool}: the conv arch's input pooling, one of "
-                         f"{', '.join(map(str, CONV_POOLS))}")  # fmt: skip
-    game = game_of(world)
-    n_held = int(held_out) if held_out is not None else max(16, round(HELD_OUT_FRACTION * frames))
-    if n_held < 1:
-        raise WorldError(f"held_out {held_out}: at least 1 frame is needed")
-    return game, n_held
 
 
 def _policy(max_repeat: int, agent: dict[str, Any] | None) -> dict[str, Any]:
