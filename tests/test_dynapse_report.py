@@ -49,11 +49,18 @@ def test_the_panel_is_the_protocol():
         assert p.extra["control"] == [("dreaming", EQUAL), ("dreaming", NONE)]
     with pytest.raises(ValueError, match="valid: 0.004, 0.002"):
         panels.dynapse_confirmation("0.01")
-    assert "dynapse-confirm" not in panels.PANELS  # registered after the screening only
+    # registered after the screening, at the lr its rule picked (screening.txt)
+    assert panels.PANELS["dynapse-confirm"] == panels.dynapse_confirmation(panels.DYNAPSE_LR)
+    assert panels.DYNAPSE_LR == "0.002"
 
 
-def test_no_verdict_before_registration_or_from_unfinished_or_foreign_runs(tmp_path, capsys):
+def test_no_verdict_before_registration_or_from_unfinished_or_foreign_runs(
+    tmp_path, capsys, monkeypatch
+):
     report = _load("report")
+    assert report.main(tmp_path) == 1
+    assert "no verdict yet" in capsys.readouterr().out  # registered, no runs
+    monkeypatch.delitem(panels.PANELS, "dynapse-confirm")
     assert report.main(tmp_path) == 1
     assert "not registered yet" in capsys.readouterr().out
     p = panels.dynapse_confirmation("0.004")

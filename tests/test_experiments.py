@@ -28,7 +28,7 @@ from biodream.scheduling import condition_tasks
 EXPECTED = {
     "fig1c", "fig1d", "fig2a", "fig2b", "fig2c", "fig2d", "fig2e", "fig3b", "fig3c",
     "fig3d", "pong-pixels", "fig4a", "fig4b", "dream-variants", "dream-readouts", "dream-critic",
-    "dream-confirm", "ceiling-screening", "learner-sweep", "dynapse",
+    "dream-confirm", "ceiling-screening", "learner-sweep", "dynapse", "dynapse-confirm",
 }  # fmt: skip
 
 
@@ -37,7 +37,7 @@ def test_every_panel_of_experiments_md_is_declared():
     # `reproduce all` runs the paper's panels, not this project's studies (issue 15)
     assert {n for n, p in PANELS.items() if not p.paper} == {
         "dream-variants", "dream-readouts", "dream-critic", "dream-confirm",
-        "ceiling-screening", "learner-sweep", "dynapse",
+        "ceiling-screening", "learner-sweep", "dynapse", "dynapse-confirm",
     }  # fmt: skip
     here = Path(__file__).resolve().parents
     docs = [p / "shared" / "EXPERIMENTS.md" for p in (here[1], here[2])]

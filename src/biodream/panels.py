@@ -281,6 +281,12 @@ or the 0.002 its config notes "for dreaming" (docs/results/dynapse-confirm/PROTO
 which the screening picks)."""
 
 
+DYNAPSE_LR = "0.002"
+"""The policy lr the DYNAP-SE confirmation runs at, picked by the protocol's rule from the
+screening (docs/results/dynapse/screening.txt): "dreaming, lr 0.002" averaged -0.411 over the
+40 blocks, nearer the follow-up's dreaming (-0.145) than "dreaming" at 0.004 (-0.587)."""
+
+
 def dynapse_confirmation(lr: str) -> Panel:
     """Issue 26 §2's pre-registered confirmation (docs/results/dynapse-confirm/PROTOCOL.md):
     ``--preset dynapse``, realizations 300-329 x 2000 games, at the policy lr ``lr`` (a key of
@@ -554,6 +560,7 @@ PANELS: dict[str, Panel] = {
             grid={label: list(v) for label, v in _SWEEP_GRID.items()},
             grid_axes=["agent Adam lr (x preset)", "replay updates per game"],
         ),
+        dynapse_confirmation(DYNAPSE_LR),  # docs/results/dynapse-confirm/PROTOCOL.md
         confirmation(  # the screening's selection, docs/dreams-that-pay.md
             ("10 short dreams of 5", _DREAM_VARIANTS["10 short dreams of 5"], 10),
             ("reward baseline", _DREAM_VARIANTS["reward baseline"], 1),
