@@ -275,6 +275,20 @@ def test_reproduce_list_and_figure(tmp_path):
     assert "fig2c" in biodream("list").stdout
     assert "fig9z" in one_line(biodream("reproduce", "fig9z", "--out", str(out)))
     assert "--order" in one_line(biodream("reproduce", "fig2c", "--order", "fast"))
+    # a protocol goes on from committed records: a done condition is not trained again
+    rec = tmp_path / "rec"
+    for cond in ("no-dreaming", "dreaming"):
+        (rec / cond).mkdir(parents=True)
+        for name in ("DONE", "config.json", "metrics.csv", "timing.json"):
+            (rec / cond / name).write_bytes((out / cond / name).read_bytes())
+    again = tmp_path / "again"
+    p = biodream("reproduce", "fig2c", "--preset", "debug", "--games", "2", "-B", "2", "--seed",
+                 "11", "--out", str(again), "--recorded", str(rec))  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert "0 training run(s), 2 condition(s) already done" in p.stdout
+    assert (again / "stats.csv").read_text() == (out / "stats.csv").read_text()
+    line = one_line(biodream("reproduce", "fig2c", "--recorded", str(tmp_path / "none")))
+    assert "--recorded" in line and "no such folder" in line
 
 
 def test_help_shows_defaults_once_and_a_zero_default():

@@ -498,6 +498,60 @@ def test_a_finished_sibling_panel_is_reused_not_retrained(tmp_path, counting):
     assert not (tmp_path / "fig3c" / "no-planning" / "REUSED").exists()
 
 
+def _record(run: Path, dst: Path) -> None:
+    """What docs/results commits of a finished run: its DONE (with checksums), config, data."""
+    from biodream.runs import RECORD_FILES, done_record
+
+    (run / "DONE").write_text(done_record(run))  # the checksummed DONE of runs since issue 27
+    dst.mkdir(parents=True)
+    for name in RECORD_FILES:
+        if (run / name).exists():
+            (dst / name).write_bytes((run / name).read_bytes())
+
+
+def test_a_committed_record_counts_as_done_and_a_damaged_one_does_not(tmp_path, counting):
+    run_panel(TINY, tmp_path / "a", preset="debug", progress=False)
+    for d in condition_dirs(TINY, tmp_path / "a").values():
+        _record(d, tmp_path / "rec" / d.name)
+    out = tmp_path / "b"
+    run_panel(TINY, out, preset="debug", progress=False, recorded=tmp_path / "rec")
+    assert len(counting.calls) == 2  # nothing trained: both came from the records
+    for label, d in condition_dirs(TINY, out).items():
+        assert not (d / "weights.safetensors").exists() and (d / "REUSED").exists()
+        a = stats.load_metrics(tmp_path / "a" / d.name).reward
+        np.testing.assert_array_equal(stats.load_metrics(d).reward, a, err_msg=label)
+    assert (out / "stats.csv").exists()
+    run_panel(TINY, out, preset="debug", progress=False)  # a rerun keeps them as done
+    assert len(counting.calls) == 2
+    # a record of another config, or one whose data was edited, is trained here instead
+    with (tmp_path / "rec" / "dreaming" / "metrics.csv").open("a") as f:
+        f.write("\n")  # the same rows, other bytes: DONE's checksum no longer holds
+    run_panel(TINY, tmp_path / "c", preset="debug", progress=False, recorded=tmp_path / "rec")
+    assert [c[2].name for c in counting.calls[2:]] == ["dreaming"]
+    run_panel(TINY, tmp_path / "d", preset="debug", progress=False, recorded=tmp_path / "rec",
+              extra_overrides=["seed=1"])  # fmt: skip
+    assert len(counting.calls) == 3 + 2
+
+
+def test_recorded_parts_are_kept_and_only_the_missing_ones_train(tmp_path, counting):
+    cfg = condition_config(TINY, "dreaming", None, None, "debug", (), "cpu", None)
+    piece = cfg.model_copy(update={"realization_offset": 1, "realizations": 1})
+    write_done(tmp_path / "a" / "part1", piece, np.ones((1, piece.games)))
+    _record(tmp_path / "a" / "part1", tmp_path / "rec" / "dreaming" / "part1")
+    run_panel(TINY, tmp_path / "b", preset="debug", progress=False, recorded=tmp_path / "rec")
+    trained = sorted(c[2].relative_to(tmp_path / "b").as_posix() for c in counting.calls)
+    assert trained == ["dreaming/part0", "dreaming/part2", "no-dreaming"]  # the gaps only
+    assert (tmp_path / "b" / "dreaming" / "part1" / "REUSED").exists()
+    reward = stats.load_metrics(tmp_path / "b" / "dreaming").reward
+    assert reward.shape == (3, TINY.games) and (reward[1] == 1).all()
+    # a recorded part outside the condition's realizations stands for none of them
+    far = cfg.model_copy(update={"realization_offset": 7, "realizations": 1})
+    write_done(tmp_path / "a" / "part7", far, np.ones((1, far.games)))
+    _record(tmp_path / "a" / "part7", tmp_path / "rec2" / "dreaming" / "part7")
+    run_panel(TINY, tmp_path / "c", preset="debug", progress=False, recorded=tmp_path / "rec2")
+    assert not (tmp_path / "c" / "dreaming" / "part7").exists()
+
+
 def test_select_conditions_by_label_or_slug():
     fig2d, fig3d = PANELS["fig2d"], PANELS["fig3d"]
     out = panels.select_conditions([fig2d, fig3d], skip=["planning-n-fut-8"])

@@ -32,6 +32,7 @@ from biodream.scheduling import (
     copy_run,
     execute_tasks,
     finished_runs,
+    import_recorded,
     pending_conditions,
     plan_tasks,
     reuse_finished,
@@ -75,11 +76,15 @@ def run_panels(
     tensorboard: Path | None = None,
     order: str = "longest",
     updates: Mapping[str, Any] | None = None,
+    recorded: Path | None = None,
 ) -> list[Path]:
     """:func:`run_panel` for several panels (panel, out) in one pool of ``jobs`` workers.
 
     A condition two panels share (the same config) trains once and is copied; finished
     runs under ``shared_root/<panel>/<condition>/`` are reused the same way (None: never).
+    ``recorded``: a folder of committed records of finished runs (data, no weights; for one
+    panel its own folder, e.g. ``docs/results/dynapse-confirm``, for several one folder per
+    panel): those with the wanted config count as done (:func:`import_recorded`).
     ``order="longest"``: the longest trainings start first; ``"listed"``: in the order of
     ``panels`` and of each panel's conditions.  Every panel is drawn at the end.  Returns
     the output dirs.
@@ -111,6 +116,12 @@ def run_panels(
         drawn = [draw_plan(p, Path(o), shared_root, panels, c) for (p, o), c in zip(
             panels, all_configs, strict=True)]  # fmt: skip
         all_configs = [{} if d else c for d, c in zip(drawn, all_configs, strict=True)]
+        if recorded is not None:
+            for (panel, out), configs in zip(panels, all_configs, strict=True):
+                root = Path(recorded) if len(panels) == 1 else Path(recorded) / panel.name
+                records = condition_dirs(panel, root)
+                dirs = condition_dirs(panel, Path(out))
+                import_recorded(configs, dirs, records, progress)
         return _run_locked(
             panels, all_configs, finished, jobs, progress, order, backend, address, tensorboard,
             [panel for (panel, _), d in zip(panels, drawn, strict=True) if d], shared_root,

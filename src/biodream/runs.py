@@ -188,6 +188,30 @@ def run_finished(path: Path) -> bool:
     return checkpoint_games(path) == cfg.games and rows == cfg.games * cfg.realizations
 
 
+RECORD_FILES = ("DONE", "config.json", "metrics.csv", "timing.json")
+"""What a finished run's record holds (what docs/results commits of it: data, never weights)."""
+
+
+def run_recorded(path: Path) -> bool:
+    """A finished run's record without its weights (:data:`RECORD_FILES`, committed data):
+    ``DONE`` holds the checksums of :func:`done_record`, and ``metrics.csv`` and
+    ``config.json`` are still the files the run finished with, ``metrics.csv`` with a row
+    per (realization, game). An empty ``DONE`` (runs before issue 27) is not believed."""
+    path = Path(path)
+    try:
+        saved = json.loads(read_text(path / "DONE", CONFIG_LIMIT).strip() or "null")
+        if not isinstance(saved, dict) or saved.get("config_sha256") != config_hash(path):
+            return False
+        if saved.get("metrics.csv") != file_sha256(path / "metrics.csv"):
+            return False
+        cfg = read_config(path)
+        with open_regular(path / "metrics.csv", None) as f:
+            rows = sum(1 for line in f if line.strip()) - 1
+    except (RunError, OSError, ValueError):
+        return False
+    return rows == cfg.games * cfg.realizations
+
+
 def atomic_write_text(path: Path, text: str, root: Path | None = None) -> None:
     """Write to a temporary file, fsync, rename: a kill leaves either old or new file;
     no link is followed (:func:`biodream.safe_io.write_bytes`, folders checked from

@@ -3,7 +3,8 @@
 A condition's run directory is skipped when it holds a finished run of the same config,
 resumed when unfinished, refused when its config differs; a condition is split into
 ``part<k>/`` runs (``realization_offset`` = k) when there are more jobs than conditions;
-a finished run of another panel with the same config is copied instead of trained again.
+a finished run of another panel with the same config is copied instead of trained again,
+and so is a finished run's committed record (data without weights, ``--recorded``).
 Used by :mod:`biodream.experiments` (panels) and :mod:`biodream.sweep` (grids).
 """
 
@@ -22,8 +23,15 @@ from typing import Any
 from biodream import parallel
 from biodream.config import Config, load_config
 from biodream.panels import PANELS, ExperimentError
-from biodream.runs import LOCK, SESSION_KEYS, lock_run, run_finished
-from biodream.safe_io import RunError, write_text
+from biodream.runs import (
+    LOCK,
+    SESSION_KEYS,
+    lock_run,
+    read_config,
+    run_finished,
+    run_recorded,
+)
+from biodream.safe_io import RunError, ensure_dir, write_text
 
 # --------------------------------------------------------------------------- run directories
 
@@ -109,7 +117,7 @@ def condition_tasks(cfg: Config, cond_dir: Path, n_parts: int = 1) -> list[tuple
     todo = []
     for c, d in planned:
         if (d / "config.json").exists():
-            done = run_finished(d)
+            done = run_finished(d) or run_recorded(d)
             _check_same(d, c, done)
             if done:
                 continue
@@ -288,7 +296,7 @@ def reuse_finished(
     finished run of another panel (Fig 3C's "no planning" is Fig 2C's "no dreaming")."""
     for label, cfg in configs.items():
         d, src = dirs[label], finished.get(run_key(cfg))
-        if src is None or src.resolve() == d.resolve() or run_finished(d):
+        if src is None or src.resolve() == d.resolve() or run_finished(d) or run_recorded(d):
             continue
         if any(d.glob("part*/config.json")):
             continue  # a split run in progress: keep its layout
@@ -306,6 +314,59 @@ def reuse_finished(
         copy_run(src, d)
         if progress:
             print(f"{label}: same config as {src}, copied (not trained again)", flush=True)
+
+
+def import_recorded(
+    configs: dict[str, Config], dirs: dict[str, Path], records: dict[str, Path], progress: bool
+) -> int:
+    """Copy into each condition directory (``dirs``) the records of its finished runs kept
+    in ``records`` (label -> folder; committed data, :func:`biodream.runs.run_recorded`):
+    the whole condition, or each of its ``part<k>/`` runs, when its config is the one wanted
+    for its realizations. Such a run counts as done and is not trained again, so a protocol
+    longer than a session goes on from what an earlier session committed. A record that is
+    not believed, of another config, or in another layout than the runs already here is
+    left out with a note on stderr (trained here). Returns the number of runs copied."""
+    copied = 0
+    for label, cfg in configs.items():
+        base, d = Path(records[label]), Path(dirs[label])
+        whole = (base / "config.json").exists()
+        for src in [base] if whole else sorted(base.glob("part*/")):
+            note = _record_problem(src, cfg, whole, d)
+            dst = d if whole else d / src.name
+            if note is None and (dst / "config.json").exists():
+                if run_finished(dst) or run_recorded(dst):
+                    continue  # done here already
+                _check_same(dst, read_config(src), done=False)  # an unfinished run of it
+            if note is not None:
+                print(f"biodream: note: {label}: {src}: {note}; trained here",
+                      file=sys.stderr, flush=True)  # fmt: skip
+                continue
+            ensure_dir(d)
+            copy_run(src, dst)
+            copied += 1
+            if progress:
+                print(f"{label}: the record in {src} is done (not trained again)", flush=True)
+    return copied
+
+
+def _record_problem(src: Path, cfg: Config, whole: bool, d: Path) -> str | None:
+    """Why the record ``src`` cannot stand for (a part of) the condition ``cfg`` in ``d``."""
+    if not run_recorded(src):
+        return "not a finished run's record (DONE's checksums do not hold, or rows are missing)"
+    saved = read_config(src)
+    lo, hi = cfg.realization_offset, cfg.realization_offset + cfg.realizations
+    a, b = saved.realization_offset, saved.realization_offset + saved.realizations
+    wanted = cfg if whole else _piece(cfg, a, saved.realizations)
+    if not whole and not lo <= a < b <= hi:
+        return f"realizations {a}..{b - 1}, outside this condition's {lo}..{hi - 1}"
+    diffs = config_differences(saved, wanted)
+    if diffs:
+        return "another config (" + "; ".join(diffs[:3]) + ")"
+    if whole and any(d.glob("part*/config.json")):
+        return f"one run, while {d} holds part<k>/ runs"
+    if not whole and (d / "config.json").exists():
+        return f"a part<k>/ run, while {d} holds one run"
+    return None
 
 
 def training_cost(cfg: Config) -> float:

@@ -94,8 +94,28 @@ def add_parser(sub) -> None:
         "games, hours trained, an estimate of the hours of one core left at its recent CPU pace)",
     )
     r.add_argument("--json", action="store_true", help="with --status: print it as JSON")
+    r.add_argument(
+        "--recorded",
+        default=None,
+        metavar="DIR",
+        help="committed records of finished runs (DONE, config.json, metrics.csv; no weights), "
+        "e.g. docs/results/<panel>: a condition (or part<k>/ run) recorded there with the config "
+        "wanted is copied into --out and not trained again (with several panels, DIR holds one "
+        "folder per panel), so a protocol longer than a session goes on from what was committed",
+    )
     add_backend_options(r)
     add_run_options(r, "no progress bars", world=False)
+
+
+def _recorded_dir(path: str | None) -> Path | None:
+    """``--recorded``: an existing folder, or a clear error."""
+    from ..panels import ExperimentError
+
+    if path is None:
+        return None
+    if not Path(path).is_dir():
+        raise ExperimentError(f"--recorded {path}: no such folder")
+    return Path(path)
 
 
 def run(a: argparse.Namespace) -> int:
@@ -141,6 +161,7 @@ def run(a: argparse.Namespace) -> int:
         address=a.address,
         tensorboard=tensorboard_dir(a),
         order=a.order,
+        recorded=_recorded_dir(a.recorded),
     )
     for p, out in zip(panels, outs, strict=True):
         print(f"{p.name}: figures and stats in {out}")
