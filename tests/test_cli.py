@@ -277,10 +277,10 @@ def test_reproduce_list_and_figure(tmp_path):
     assert "--order" in one_line(biodream("reproduce", "fig2c", "--order", "fast"))
     # a protocol goes on from committed records: a done condition is not trained again
     rec = tmp_path / "rec"
-    for cond in ("no-dreaming", "dreaming"):
-        (rec / cond).mkdir(parents=True)
-        for name in ("DONE", "config.json", "metrics.csv", "timing.json"):
-            (rec / cond / name).write_bytes((out / cond / name).read_bytes())
+    p = biodream("reproduce", "fig2c", "--out", str(out), "--save-records", str(rec))
+    assert p.returncode == 0 and "2 record(s) saved" in p.stdout, p.stderr
+    assert sorted(f.name for f in (rec / "dreaming").iterdir()) == [
+        "DONE", "config.json", "metrics.csv", "timing.json"]  # fmt: skip
     again = tmp_path / "again"
     p = biodream("reproduce", "fig2c", "--preset", "debug", "--games", "2", "-B", "2", "--seed",
                  "11", "--out", str(again), "--recorded", str(rec))  # fmt: skip

@@ -21,6 +21,7 @@ from biodream.panels import (
     condition_config,
     condition_dirs,
 )
+from biodream.runs import RECORD_FILES, done_record
 from biodream.scheduling import condition_tasks
 
 # --------------------------------------------------------------------------- panels
@@ -500,7 +501,6 @@ def test_a_finished_sibling_panel_is_reused_not_retrained(tmp_path, counting):
 
 def _record(run: Path, dst: Path) -> None:
     """What docs/results commits of a finished run: its DONE (with checksums), config, data."""
-    from biodream.runs import RECORD_FILES, done_record
 
     (run / "DONE").write_text(done_record(run))  # the checksummed DONE of runs since issue 27
     dst.mkdir(parents=True)
@@ -522,6 +522,17 @@ def test_a_committed_record_counts_as_done_and_a_damaged_one_does_not(tmp_path, 
         np.testing.assert_array_equal(stats.load_metrics(d).reward, a, err_msg=label)
     assert (out / "stats.csv").exists()
     run_panel(TINY, out, preset="debug", progress=False)  # a rerun keeps them as done
+    # saving records again keeps those there; another run's record is never written over them
+    before = (tmp_path / "rec" / "dreaming" / "DONE").read_bytes()
+    assert scheduling.save_records(condition_dirs(TINY, tmp_path / "a"),
+                                   condition_dirs(TINY, tmp_path / "rec")) == []  # fmt: skip
+    other = tmp_path / "x" / "dreaming"
+    write_done(other, resolve("debug", realizations=3, games=60), np.ones((3, 60)))
+    (other / "DONE").write_text(done_record(other))
+    assert (
+        scheduling.save_records({"dreaming": other}, condition_dirs(TINY, tmp_path / "rec")) == []
+    )
+    assert (tmp_path / "rec" / "dreaming" / "DONE").read_bytes() == before
     assert len(counting.calls) == 2
     # a record of another config, or one whose data was edited, is trained here instead
     with (tmp_path / "rec" / "dreaming" / "metrics.csv").open("a") as f:

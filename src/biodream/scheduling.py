@@ -25,6 +25,7 @@ from biodream.config import Config, load_config
 from biodream.panels import PANELS, ExperimentError
 from biodream.runs import (
     LOCK,
+    RECORD_FILES,
     SESSION_KEYS,
     lock_run,
     read_config,
@@ -347,6 +348,34 @@ def import_recorded(
             if progress:
                 print(f"{label}: the record in {src} is done (not trained again)", flush=True)
     return copied
+
+
+def save_records(dirs: dict[str, Path], records: dict[str, Path]) -> list[Path]:
+    """Copy the record (:data:`biodream.runs.RECORD_FILES`: data, never weights) of every
+    finished run of each condition directory (``dirs``; itself or its ``part<k>/`` runs) to
+    the same place under ``records`` (label -> folder), to commit: what
+    :func:`import_recorded` reads back. An identical record there is kept; another one is
+    never overwritten (a note on stderr). Returns the folders written."""
+    written = []
+    for label, d in dirs.items():
+        d = Path(d)
+        runs = [d] if (d / "config.json").exists() else sorted(d.glob("part*/"))
+        for run in runs:
+            if not run_finished(run):
+                continue
+            dst = Path(records[label]) if run == d else Path(records[label]) / run.name
+            if (dst / "DONE").exists():
+                if (dst / "DONE").read_bytes() != (run / "DONE").read_bytes():
+                    print(f"biodream: note: {label}: {dst} holds another record; kept, "
+                          f"{run}'s not saved", file=sys.stderr, flush=True)  # fmt: skip
+                continue
+            ensure_dir(dst)
+            for name in RECORD_FILES:  # DONE last: a record without it is not one
+                if name != "DONE" and (run / name).exists():
+                    shutil.copyfile(run / name, dst / name)
+            shutil.copyfile(run / "DONE", dst / "DONE")
+            written.append(dst)
+    return written
 
 
 def _record_problem(src: Path, cfg: Config, whole: bool, d: Path) -> str | None:

@@ -103,6 +103,14 @@ def add_parser(sub) -> None:
         "wanted is copied into --out and not trained again (with several panels, DIR holds one "
         "folder per panel), so a protocol longer than a session goes on from what was committed",
     )
+    r.add_argument(
+        "--save-records",
+        default=None,
+        metavar="DIR",
+        help="train nothing: copy the record (DONE, config.json, metrics.csv, timing.json; no "
+        "weights) of every finished condition or part<k>/ run in --out to DIR (e.g. "
+        "docs/results/<panel>), to commit and read back with --recorded",
+    )
     add_backend_options(r)
     add_run_options(r, "no progress bars", world=False)
 
@@ -144,6 +152,17 @@ def run(a: argparse.Namespace) -> int:
             return 0
         for p, out in zip(panels, outs, strict=True):
             print(format_status(p, out, panel_status(p, out)))
+        return 0
+    if a.save_records:
+        from ..panels import condition_dirs
+        from ..scheduling import save_records
+
+        for p, out in zip(panels, outs, strict=True):
+            root = Path(a.save_records) if len(panels) == 1 else Path(a.save_records) / p.name
+            saved = save_records(condition_dirs(p, out), condition_dirs(p, root))
+            print(f"{p.name}: {len(saved)} record(s) saved in {root}")
+            for d in saved:
+                print(f"  {d}")
         return 0
     t0 = time.time()
     run_panels(
