@@ -563,6 +563,13 @@ def test_recorded_parts_are_kept_and_only_the_missing_ones_train(tmp_path, count
     assert not (tmp_path / "c" / "dreaming" / "part7").exists()
 
 
+def test_parts_split_a_condition_whatever_the_jobs(tmp_path, counting):
+    run_panel(TINY, tmp_path, preset="debug", progress=False, parts=3)
+    trained = sorted(c[2].relative_to(tmp_path).as_posix() for c in counting.calls)
+    assert trained == [f"{c}/part{k}" for c in ("dreaming", "no-dreaming") for k in range(3)]
+    assert stats.load_metrics(tmp_path / "dreaming").reward.shape == (3, TINY.games)
+
+
 def test_select_conditions_by_label_or_slug():
     fig2d, fig3d = PANELS["fig2d"], PANELS["fig3d"]
     out = panels.select_conditions([fig2d, fig3d], skip=["planning-n-fut-8"])

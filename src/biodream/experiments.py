@@ -77,6 +77,7 @@ def run_panels(
     order: str = "longest",
     updates: Mapping[str, Any] | None = None,
     recorded: Path | None = None,
+    parts: int | None = None,
 ) -> list[Path]:
     """:func:`run_panel` for several panels (panel, out) in one pool of ``jobs`` workers.
 
@@ -85,6 +86,8 @@ def run_panels(
     ``recorded``: a folder of committed records of finished runs (data, no weights; for one
     panel its own folder, e.g. ``docs/results/dynapse-confirm``, for several one folder per
     panel): those with the wanted config count as done (:func:`import_recorded`).
+    ``parts``: split each condition still to train into this many ``part<k>/`` runs (pieces
+    of a long condition that each fit a session), instead of as many as keep ``jobs`` busy.
     ``order="longest"``: the longest trainings start first; ``"listed"``: in the order of
     ``panels`` and of each panel's conditions.  Every panel is drawn at the end.  Returns
     the output dirs.
@@ -125,6 +128,7 @@ def run_panels(
         return _run_locked(
             panels, all_configs, finished, jobs, progress, order, backend, address, tensorboard,
             [panel for (panel, _), d in zip(panels, drawn, strict=True) if d], shared_root,
+            parts,
         )  # fmt: skip
 
 
@@ -258,6 +262,7 @@ def _run_locked(
     tensorboard: Path | None,
     drawn: Sequence[Panel] = (),
     shared_root: Path | None = None,
+    parts: int | None = None,
 ) -> list[Path]:
     plans = []
     for (panel, out), configs in zip(panels, all_configs, strict=True):
@@ -266,7 +271,7 @@ def _run_locked(
         plans.append((panel, configs, dirs))
     # distinct trainings still to run (a condition two panels share counts once)
     n_pending = len({run_key(c[lb]) for _, c, d in plans for lb in pending_conditions(c, d)})
-    n_parts = math.ceil(jobs / n_pending) if n_pending else 1
+    n_parts = parts or (math.ceil(jobs / n_pending) if n_pending else 1)
     tasks: list[tuple[Config, Path]] = []
     copies: list[tuple[Path, Path]] = []
     first: dict[str, Path] = {}

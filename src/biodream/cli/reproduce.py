@@ -104,6 +104,15 @@ def add_parser(sub) -> None:
         "folder per panel), so a protocol longer than a session goes on from what was committed",
     )
     r.add_argument(
+        "--parts",
+        type=positive,
+        default=None,
+        metavar="K",
+        help="split each condition still to train into K part<k>/ runs of contiguous "
+        "realizations (the same numbers as one run), so that each piece fits a session "
+        "(default: as many as keep --jobs busy)",
+    )
+    r.add_argument(
         "--save-records",
         default=None,
         metavar="DIR",
@@ -181,6 +190,7 @@ def run(a: argparse.Namespace) -> int:
         tensorboard=tensorboard_dir(a),
         order=a.order,
         recorded=_recorded_dir(a.recorded),
+        parts=a.parts,
     )
     for p, out in zip(panels, outs, strict=True):
         print(f"{p.name}: figures and stats in {out}")
