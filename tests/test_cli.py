@@ -300,8 +300,14 @@ def test_help_shows_defaults_once_and_a_zero_default():
 
 def test_reproduce_several_panels_shares_their_conditions(tmp_path):
     tiny = ["--preset", "debug", "--games", "2", "-B", "2", "--no-progress"]
-    p = biodream("reproduce", "fig2c", "fig3c", *tiny, "--out", str(tmp_path), "--jobs", "2")
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    p = biodream("reproduce", "fig2c", "fig3c", *tiny, "--out", str(tmp_path), "--jobs", "2",
+                 "--recorded", str(rec))  # fmt: skip
     assert p.returncode == 0, p.stderr
+    # worker processes' runs recorded as each finished, the copied one at the end
+    for run in ("fig2c/no-dreaming", "fig2c/dreaming", "fig3c/planning-n-fut-1", "fig3c/no-planning"):
+        assert json.loads((rec / run / "DONE").read_text())["metrics.csv"], run
     assert (tmp_path / "fig2c" / "fig2c.png").exists()
     assert (tmp_path / "fig3c" / "fig3c.png").exists()
     assert (tmp_path / "fig3c" / "no-planning" / "REUSED").exists()

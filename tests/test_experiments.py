@@ -552,6 +552,10 @@ def test_recorded_parts_are_kept_and_only_the_missing_ones_train(tmp_path, count
     run_panel(TINY, tmp_path / "b", preset="debug", progress=False, recorded=tmp_path / "rec")
     trained = sorted(c[2].relative_to(tmp_path / "b").as_posix() for c in counting.calls)
     assert trained == ["dreaming/part0", "dreaming/part2", "no-dreaming"]  # the gaps only
+    # and each run trained here was recorded there as it finished (DONE last, with checksums)
+    assert sorted(p.name for p in (tmp_path / "rec" / "dreaming").iterdir()) == [
+        "part0", "part1", "part2"]  # fmt: skip
+    assert (tmp_path / "rec" / "no-dreaming" / "metrics.csv").exists()
     assert (tmp_path / "b" / "dreaming" / "part1" / "REUSED").exists()
     reward = stats.load_metrics(tmp_path / "b" / "dreaming").reward
     assert reward.shape == (3, TINY.games) and (reward[1] == 1).all()

@@ -11,7 +11,7 @@ import json
 import math
 import os
 import shutil
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import AbstractContextManager, ExitStack
 from pathlib import Path
 from typing import Any
@@ -37,6 +37,7 @@ from biodream.scheduling import (
     plan_tasks,
     reuse_finished,
     run_key,
+    save_records,
     training_cost,
 )
 from biodream.training import check_sizes
@@ -85,7 +86,8 @@ def run_panels(
     runs under ``shared_root/<panel>/<condition>/`` are reused the same way (None: never).
     ``recorded``: a folder of committed records of finished runs (data, no weights; for one
     panel its own folder, e.g. ``docs/results/dynapse-confirm``, for several one folder per
-    panel): those with the wanted config count as done (:func:`import_recorded`).
+    panel): those with the wanted config count as done (:func:`import_recorded`), and each
+    run that finishes here is recorded there as soon as it does (:func:`save_records`).
     ``parts``: split each condition still to train into this many ``part<k>/`` runs (pieces
     of a long condition that each fit a session), instead of as many as keep ``jobs`` busy.
     ``order="longest"``: the longest trainings start first; ``"listed"``: in the order of
@@ -119,17 +121,42 @@ def run_panels(
         drawn = [draw_plan(p, Path(o), shared_root, panels, c) for (p, o), c in zip(
             panels, all_configs, strict=True)]  # fmt: skip
         all_configs = [{} if d else c for d, c in zip(drawn, all_configs, strict=True)]
+        keep: dict[Path, tuple[dict[str, Path], dict[str, Path]]] = {}
         if recorded is not None:
             for (panel, out), configs in zip(panels, all_configs, strict=True):
                 root = Path(recorded) if len(panels) == 1 else Path(recorded) / panel.name
                 records = condition_dirs(panel, root)
                 dirs = condition_dirs(panel, Path(out))
                 import_recorded(configs, dirs, records, progress)
-        return _run_locked(
+                for label, d in dirs.items():  # each run is recorded there once it finishes
+                    keep[d.resolve()] = ({label: d}, {label: records[label]})
+        outs = _run_locked(
             panels, all_configs, finished, jobs, progress, order, backend, address, tensorboard,
             [panel for (panel, _), d in zip(panels, drawn, strict=True) if d], shared_root,
-            parts,
+            parts, _recorder(keep),
         )  # fmt: skip
+        for dirs, records in keep.values():  # and the runs copied from another panel's
+            save_records(dirs, records)
+        return outs
+
+
+def _recorder(
+    keep: dict[Path, tuple[dict[str, Path], dict[str, Path]]],
+) -> Callable[[Path], None] | None:
+    """What to call when a run (a condition folder or one of its ``part<k>/``) finishes:
+    save its condition's records (:func:`save_records`) where ``keep`` says."""
+    if not keep:
+        return None
+
+    def record(run: Path) -> None:
+        run = Path(run).resolve()
+        for d in (run, run.parent):
+            if d in keep:
+                for saved in save_records(*keep[d]):
+                    print(f"recorded: {saved}", flush=True)
+                return
+
+    return record
 
 
 FROM_RUN = "FROM_RUN"
@@ -263,6 +290,7 @@ def _run_locked(
     drawn: Sequence[Panel] = (),
     shared_root: Path | None = None,
     parts: int | None = None,
+    on_done: Callable[[Path], None] | None = None,
 ) -> list[Path]:
     plans = []
     for (panel, out), configs in zip(panels, all_configs, strict=True):
@@ -294,7 +322,7 @@ def _run_locked(
             )
     if order == "longest":
         tasks.sort(key=lambda t: -training_cost(t[0]))
-    execute_tasks(tasks, jobs, progress, backend, address, tensorboard)
+    execute_tasks(tasks, jobs, progress, backend, address, tensorboard, on_done)
     for src, dst in copies:
         copy_run(src, dst)
     for panel, out in panels:

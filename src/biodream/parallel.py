@@ -27,7 +27,7 @@ import socket
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 from pathlib import Path
@@ -183,16 +183,19 @@ def run_tasks(
     backend: str = "local",
     address: str | None = None,
     tensorboard: Path | None = None,
+    on_done: Callable[[Path], None] | None = None,
 ) -> None:
     """Train every task into its directory with ``backend``; the first failure stops
     the others (their last checkpoints are kept) and raises :class:`TaskError`.
-    ``tensorboard``: each task also logs its metrics there (:func:`log_dirs`)."""
+    ``tensorboard``: each task also logs its metrics there (:func:`log_dirs`).
+    ``on_done``: called with each task's directory as soon as it has finished."""
     tasks = [(cfg, Path(d)) for cfg, d in tasks]
     logs = log_dirs(tasks, tensorboard)
+    finished = on_done or (lambda d: None)
     if backend == "local":
-        _run_local(tasks, jobs, progress, logs)
+        _run_local(tasks, jobs, progress, logs, finished)
     elif backend == "ray":
-        _run_ray(tasks, jobs, progress, address, logs)
+        _run_ray(tasks, jobs, progress, address, logs, finished)
     else:
         raise TaskError(f"unknown backend {backend!r} (valid: {', '.join(BACKENDS)})")
 
@@ -209,10 +212,13 @@ def _signal_workers(pool: ProcessPoolExecutor) -> None:
             pass
 
 
-def _run_local(tasks: list[Task], jobs: int, progress: bool, logs: list) -> None:
+def _run_local(
+    tasks: list[Task], jobs: int, progress: bool, logs: list, finished: Callable[[Path], None]
+) -> None:
     if jobs <= 1 or len(tasks) <= 1:
         for (cfg, d), log in zip(tasks, logs, strict=True):
             train_one(cfg, d, progress, log)
+            finished(d)
         return
     ctx = get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
     if ctx.get_start_method() == "forkserver":
@@ -260,6 +266,7 @@ def _run_local(tasks: list[Task], jobs: int, progress: bool, logs: list) -> None
                     raise TaskError(f"training {futures[f]} failed: {_one_line(err)}") from err
                 if progress:
                     print(f"done: {futures[f]}", flush=True)
+                finished(futures[f])
         if stop or interrupted:  # not done: no figure from unfinished runs
             raise KeyboardInterrupt
     finally:
@@ -322,7 +329,14 @@ def ray_cpus(address: str | None = None) -> int:
     return max(1, int(ray.cluster_resources().get("CPU", 1)))
 
 
-def _run_ray(tasks: list[Task], jobs: int, progress: bool, address: str | None, logs: list) -> None:
+def _run_ray(
+    tasks: list[Task],
+    jobs: int,
+    progress: bool,
+    address: str | None,
+    logs: list,
+    finished: Callable[[Path], None],
+) -> None:
     ray = import_ray()
     if not tasks:
         return
@@ -349,6 +363,7 @@ def _run_ray(tasks: list[Task], jobs: int, progress: bool, address: str | None, 
                     raise TaskError(f"training {refs[ref]} failed: {_one_line(cause)}") from None
                 if progress:
                     print(f"done: {refs[ref]}", flush=True)
+                finished(refs[ref])
     except KeyboardInterrupt:  # Ctrl-C: cancel them all; each resumes from its checkpoint
         for r in pending:
             ray.cancel(r)

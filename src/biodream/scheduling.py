@@ -16,7 +16,7 @@ import os
 import shutil
 import stat
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -141,16 +141,20 @@ def execute_tasks(
     backend: str = "local",
     address: str | None = None,
     tensorboard: Path | None = None,
+    on_done: Callable[[Path], None] | None = None,
 ) -> None:
     """Serial local trainings go through :func:`_train`; the others through
-    :func:`biodream.parallel.run_tasks` (worker processes or Ray tasks)."""
+    :func:`biodream.parallel.run_tasks` (worker processes or Ray tasks). ``on_done``: called
+    with each task's directory as soon as it has finished."""
     try:
         if backend == "local" and (jobs <= 1 or len(tasks) <= 1):
             logs = parallel.log_dirs(tasks, tensorboard)
             for (cfg, d), log in zip(tasks, logs, strict=True):
                 _train(cfg, d, progress, log)
+                if on_done is not None:
+                    on_done(Path(d))
         else:
-            parallel.run_tasks(tasks, jobs, progress, backend, address, tensorboard)
+            parallel.run_tasks(tasks, jobs, progress, backend, address, tensorboard, on_done)
     except parallel.TaskError as err:
         raise ExperimentError(str(err)) from err
 

@@ -100,8 +100,9 @@ def add_parser(sub) -> None:
         metavar="DIR",
         help="committed records of finished runs (DONE, config.json, metrics.csv; no weights), "
         "e.g. docs/results/<panel>: a condition (or part<k>/ run) recorded there with the config "
-        "wanted is copied into --out and not trained again (with several panels, DIR holds one "
-        "folder per panel), so a protocol longer than a session goes on from what was committed",
+        "wanted is copied into --out and not trained again, and each run that finishes here is "
+        "recorded there at once (with several panels, DIR holds one folder per panel), so a "
+        "protocol longer than a session goes on from what was committed",
     )
     r.add_argument(
         "--parts",
