@@ -168,3 +168,20 @@ def test_an_encoder_file_cannot_make_biodream_allocate_what_it_likes(tmp_path, b
     os.mkfifo(d / WEIGHTS_FILE)
     with pytest.raises(WorldError):
         load_encoder(d)  # refused at once, never waited on
+
+
+def test_the_recipe_makes_the_same_encoder_twice(tmp_path):
+    """Fig 4A's conditions run on different machines must see one encoder: the recipe
+    (frames of seeded games, seeded init and batches) gives the same weights, byte for byte."""
+    from biodream.worlds.encoder_training import EncoderRecipe, train_encoder
+
+    recipe = EncoderRecipe(frames=40, epochs=1, patience=1, pool=2, batch_size=16)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)  # as the committed encoder was trained (--threads 2)
+    try:
+        for name in ("a", "b"):
+            train_encoder(recipe, tmp_path / name, progress=False)
+    finally:
+        torch.set_num_threads(threads)
+    a, b = ((tmp_path / n / "encoder.safetensors").read_bytes() for n in ("a", "b"))
+    assert len(a) > 1000 and a == b
