@@ -306,7 +306,8 @@ def test_reproduce_several_panels_shares_their_conditions(tmp_path):
                  "--recorded", str(rec))  # fmt: skip
     assert p.returncode == 0, p.stderr
     # worker processes' runs recorded as each finished, the copied one at the end
-    for run in ("fig2c/no-dreaming", "fig2c/dreaming", "fig3c/planning-n-fut-1", "fig3c/no-planning"):
+    runs = ("fig2c/no-dreaming", "fig2c/dreaming", "fig3c/planning-n-fut-1", "fig3c/no-planning")
+    for run in runs:
         assert json.loads((rec / run / "DONE").read_text())["metrics.csv"], run
     assert (tmp_path / "fig2c" / "fig2c.png").exists()
     assert (tmp_path / "fig3c" / "fig3c.png").exists()
