@@ -150,3 +150,23 @@ def test_ray_sweep_reports_the_failing_point_in_one_line(tmp_path):
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("biodream: error")]
     assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr[-3000:]
     assert "world_options.rewarded=7" in lines[0] and "rewarded" in lines[0].split("failed:")[1]
+
+
+def test_each_run_is_reported_as_it_finishes_not_at_the_pools_end(tmp_path):
+    """``run_tasks(on_done=)`` (what ``reproduce --recorded`` records with) hears of a short
+    run while a long one beside it still trains: a pool that reported only at its end would
+    show the long run finished at the first report."""
+    from biodream.config import resolve
+    from biodream.runs import run_finished
+
+    short = resolve("debug", world="toy-bandit", realizations=1, games=1)
+    long = resolve("debug", world="toy-bandit", realizations=1, games=400)
+    d_short, d_long = tmp_path / "short", tmp_path / "long"
+    heard: list[tuple[str, bool]] = []
+    parallel.run_tasks(
+        [(long, d_long), (short, d_short)], jobs=2, progress=False,
+        on_done=lambda d: heard.append((d.name, run_finished(d_long))),
+    )  # fmt: skip
+    assert [name for name, _ in heard] == ["short", "long"]
+    assert heard[0] == ("short", False)  # the long run was still training
+    assert run_finished(d_short) and run_finished(d_long)

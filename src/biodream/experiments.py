@@ -169,8 +169,7 @@ def _source_run(panel: Panel, shared_root: Path) -> tuple[Path, Path | None]:
     its ``part<k>/``; of the panel's world, with dreams), or None."""
     src_panel, label = panel.extra["from_run"]
     base = Path(shared_root) / src_panel / slug(label)
-    runs = [base] if (base / "config.json").exists() else sorted(base.glob("part*/"))
-    for d in runs:
+    for d in stats.condition_runs(base):
         try:
             cfg = read_config(d)
         except RunError:
@@ -365,8 +364,7 @@ def panel_status(panel: Panel, out: Path) -> list[dict[str, Any]]:
             rows.append({"condition": label, "run": cond, "state": "drawn", "games": 0,
                          "of": 0, "seconds": 0.0, "left": 0.0})  # fmt: skip
             continue
-        runs = [cond] if (cond / "config.json").exists() else sorted(cond.glob("part*/"))
-        runs = [d for d in runs if (d / "config.json").exists()]
+        runs = [d for d in stats.condition_runs(cond) if (d / "config.json").exists()]
         if not runs:
             rows.append(
                 {"condition": label, "run": cond, "state": "not started", "games": 0,

@@ -33,6 +33,7 @@ from biodream.runs import (
     run_recorded,
 )
 from biodream.safe_io import RunError, ensure_dir, write_text
+from biodream.stats import condition_runs
 
 # --------------------------------------------------------------------------- run directories
 
@@ -335,7 +336,7 @@ def import_recorded(
     for label, cfg in configs.items():
         base, d = Path(records[label]), Path(dirs[label])
         whole = (base / "config.json").exists()
-        for src in [base] if whole else sorted(base.glob("part*/")):
+        for src in condition_runs(base):
             note = _record_problem(src, cfg, whole, d)
             dst = d if whole else d / src.name
             if note is None and (dst / "config.json").exists():
@@ -363,8 +364,7 @@ def save_records(dirs: dict[str, Path], records: dict[str, Path]) -> list[Path]:
     written = []
     for label, d in dirs.items():
         d = Path(d)
-        runs = [d] if (d / "config.json").exists() else sorted(d.glob("part*/"))
-        for run in runs:
+        for run in condition_runs(d):
             if not run_finished(run):
                 continue
             dst = Path(records[label]) if run == d else Path(records[label]) / run.name

@@ -91,6 +91,15 @@ def run_parts(run_dir: Path) -> list[Path]:
     return parts
 
 
+def condition_runs(cond: Path) -> list[Path]:
+    """A condition's runs: the folder itself where it is one run (``config.json``), else its
+    ``part<k>/`` runs in order of k (:func:`run_parts`)."""
+    cond = Path(cond)
+    if (cond / "config.json").exists():
+        return [cond]
+    return [p for p in run_parts(cond) if p != cond]
+
+
 def _float(text: str | None, where: str) -> float:
     """An empty cell is NaN; anything else must be a number (a damaged row is refused)."""
     if text is None or text.strip() == "":
