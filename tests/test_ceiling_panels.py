@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 
 import numpy as np
+import torch
 from synthetic import write_done
 
 from biodream import experiments, panels, scheduling, stats
@@ -70,13 +71,15 @@ def test_the_learner_sweep_is_the_grid():
     cfg = _cfgs("learner-sweep")
     assert len(cfg) == 16 and p.games == 1000 and p.realizations == 10 and p.plot == "sweep"
     base = cfg["lr x1, 0 replays"]
-    assert base == condition_config(PANELS["ceiling-screening"], "(a) no model use")
+    a = condition_config(PANELS["ceiling-screening"], "(a) no model use")
+    assert scheduling.config_differences(a, base) == ["model.freeze_after: None -> 0"]
     for label, (f, n) in p.extra["grid"].items():
         c = cfg[label]
         assert c.phases.n_dreams == 0 and c.phases.dream_branch == 0 and c.phases.n_fut == 0
         assert c.phases.replay_updates == n
         assert c.agent.lr_W == f * base.agent.lr_W and c.agent.lr_R_pi == f * base.agent.lr_R_pi
         assert c.model == base.model and c.agent.alpha_rout == base.agent.alpha_rout
+        assert c.model.freeze_after == 0  # the model no cell reads does not learn
     assert sorted({tuple(v) for v in p.extra["grid"].values()}) == sorted(
         (f, n) for f in panels.LR_FACTORS for n in panels.REPLAYS
     )
@@ -129,3 +132,32 @@ def test_only_takes_labels_with_commas():
         "10 short dreams of 5",
         "ceiling: emulator dynamics, true reward",
     ]
+
+
+def test_a_learner_without_model_use_is_the_same_with_its_model_frozen(tmp_path):
+    """The sweep freezes the world model that nothing in it reads (``model.freeze_after=0``):
+    the agent's numbers (reward, entropy, rates) and its weights are those of the same run
+    whose model learns, lr and replay updates changed as in a sweep cell; the model's own
+    error columns are the only ones that change."""
+    from safetensors.torch import load_file
+
+    from biodream.config import resolve
+    from biodream.training import train
+
+    sets = panels._learner(2.0, 1)
+    runs = {}
+    for name, extra in (("frozen", []), ("learning", ["model.freeze_after=null"])):
+        small = ["agent.start_learn=1", "agent.N=60", "model.N=60"]
+        cfg = resolve("authors", [*sets, *extra, *small], world="pong-ram", realizations=2, games=3)
+        runs[name] = train(cfg, tmp_path / name, progress=False)
+    assert resolve("authors", sets).model.freeze_after == 0
+    rows = {k: list(csv.DictReader(open(d / "metrics.csv"))) for k, d in runs.items()}
+    for col in ("reward", "entropy", "agent_rate", "steps", "interactions"):
+        assert [r[col] for r in rows["frozen"]] == [r[col] for r in rows["learning"]], col
+    assert [r["model_xi_error"] for r in rows["frozen"]] != [
+        r["model_xi_error"] for r in rows["learning"]
+    ]  # the model did learn in one of them: the check can fail
+    w = {k: load_file(str(d / "weights.safetensors")) for k, d in runs.items()}
+    agent = [k for k in w["frozen"] if k.startswith("agent.")]
+    assert agent and all(torch.equal(w["frozen"][k], w["learning"][k]) for k in agent)
+    assert not torch.equal(w["frozen"]["model.W"], w["learning"]["model.W"])

@@ -192,18 +192,26 @@ REPLAYS = (0, 1, 3, 10)
 """Issue 25's learner sweep: extra updates per game from the real game's own evidence."""
 
 
+_UNUSED_MODEL = "model.freeze_after=0"
+"""A learner without a model use does not train the world model it never reads: the agent's
+numbers are those of the same run with a learning model (tests/test_ceiling_panels.py), in
+about half the time (docs/results/ceiling-confirm/PROTOCOL.md, "Changes")."""
+
+
 def _learner(factor: float, replays: int) -> list[str]:
     agent = resolve("authors").agent
     lrs = [] if factor == 1 else [
         f"agent.lr_W={agent.lr_W * factor!r}", f"agent.lr_R_pi={agent.lr_R_pi * factor!r}"
     ]  # fmt: skip
-    return [_NO_DREAM, *lrs, *([f"phases.replay_updates={replays}"] if replays else [])]
+    replay = [f"phases.replay_updates={replays}"] if replays else []
+    return [_NO_DREAM, *lrs, *replay, _UNUSED_MODEL]
 
 
 _SWEEP_GRID = {f"lr x{f:g}, {n} replays": (f, n) for f in LR_FACTORS for n in REPLAYS}
 _SWEEP = {label: _learner(f, n) for label, (f, n) in _SWEEP_GRID.items()}
 """Issue 25 §2, the best learner without a model: lr x {0.5, 1, 2, 4} x replay_updates
-{0, 1, 3, 10}, no dreaming; "lr x1, 0 replays" is (a), the learner as it is."""
+{0, 1, 3, 10}, no dreaming, the unused world model frozen; "lr x1, 0 replays" is (a), the
+learner as it is."""
 
 CONFIRM_OFFSET = 100
 """The first realization of the confirmation: 100-129 were never used in screening (0-9)."""
@@ -340,7 +348,10 @@ def ceiling_confirmation(
         b: [*_CEILING[b], offset],
     }
     c = f"(c) best learner: {learner[0]}"
-    same_as_b = resolve("authors", list(learner[1])) == resolve("authors", _CEILING[b])
+    # (b) with its model frozen is the same learner: its agent's numbers are (b)'s
+    same_as_b = resolve("authors", list(learner[1])) == resolve(
+        "authors", [*_CEILING[b], _UNUSED_MODEL]
+    )
     if not same_as_b:
         conditions[c] = [*learner[1], offset]
     variant = ceiling[0]
