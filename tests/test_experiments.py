@@ -652,6 +652,38 @@ def test_fig4a_keeps_its_registered_contrasts_and_adds_the_equal_update_apart(tm
     assert rows[2].startswith(f"{equal} no dreaming ")  # the update against no dreaming
 
 
+def test_a_condition_whose_parts_are_not_all_there_is_left_out_of_the_contrasts(
+    tmp_path, capsys
+):
+    """A condition split into part<k>/ runs of 2000 games each, of which only realizations
+    0-3 of 0-9 are there, is drawn and counted in stats.txt as what it is (R = 4), but
+    stays out of contrasts.txt with a note until its parts hold every realization."""
+    p = panels.get_panel("fig4a")
+    equal = "no dreaming, 1 equal update"
+    rng = np.random.default_rng(0)
+    dirs = condition_dirs(p, tmp_path)
+    for label in ("no dreaming", "dreaming"):
+        cfg = condition_config(p, label, games=200, preset="debug")
+        write_done(dirs[label], cfg, -1.0 + 0.1 * rng.standard_normal((10, 200)))
+    whole = condition_config(p, equal, games=200, preset="debug")
+
+    def part(k: int) -> None:
+        cfg = whole.model_copy(update={"realization_offset": k, "realizations": 2})
+        write_done(dirs[equal] / f"part{k}", cfg, 0.1 * rng.standard_normal((2, 200)))
+
+    part(0), part(2)
+    experiments.redraw(p, tmp_path, quiet=True)
+    text = (tmp_path / "contrasts.txt").read_text()
+    assert f"left out: {equal}" in text and "secondary" not in text
+    assert f"{equal}: its parts hold 4 of realizations 0..9" in capsys.readouterr().err
+    assert f"{equal} " in (tmp_path / "stats.txt").read_text()
+    for k in (4, 6, 8):
+        part(k)
+    experiments.redraw(p, tmp_path, quiet=True)
+    text = (tmp_path / "contrasts.txt").read_text()
+    assert "left out" not in text and f"dreaming {equal} " in " ".join(text.split())
+
+
 def test_the_confirmation_panel_is_the_pre_registered_protocol():
     p = panels.confirmation(
         ("reward baseline", ["phases.n_dreams=1", "phases.dream_baseline=0.99"], 1)

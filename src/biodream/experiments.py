@@ -11,6 +11,7 @@ import json
 import math
 import os
 import shutil
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import AbstractContextManager, ExitStack
 from pathlib import Path
@@ -324,10 +325,10 @@ def _run_locked(
     execute_tasks(tasks, jobs, progress, backend, address, tensorboard, on_done)
     for src, dst in copies:
         copy_run(src, dst)
-    for panel, out in panels:
+    for (panel, out), configs in zip(panels, all_configs, strict=True):
         if panel in drawn and shared_root is not None:
             draw_from_run(panel, Path(out), shared_root)
-        redraw(panel, out)
+        redraw(panel, out, configs=configs)
     return [Path(out) for _, out in panels]
 
 
@@ -467,10 +468,35 @@ def _check_panel_dir(panel: Panel, out: Path) -> None:
         )
 
 
-def redraw(name: str | Panel, out: Path, quiet: bool = False) -> list[Path]:
+def _parts_missing(cond: Path, wanted: Config) -> str | None:
+    """Where a condition split into ``part<k>/`` runs does not hold all the realizations
+    it was split from (``wanted``: the condition's config), what it holds; else None."""
+    runs = [d for d in stats.condition_runs(cond) if (d / "config.json").exists()]
+    if not runs or runs == [cond]:
+        return None
+    held = sorted(
+        r
+        for cfg in map(read_config, runs)
+        for r in range(cfg.realization_offset, cfg.realization_offset + cfg.realizations)
+    )
+    lo, hi = wanted.realization_offset, wanted.realization_offset + wanted.realizations
+    if held == list(range(lo, hi)):
+        return None
+    return f"its parts hold {len(held)} of realizations {lo}..{hi - 1}"
+
+
+def redraw(
+    name: str | Panel,
+    out: Path,
+    quiet: bool = False,
+    configs: Mapping[str, Config] | None = None,
+) -> list[Path]:
     """From saved runs only: draw panel ``name`` (a name or a :class:`Panel`) and, for curve
     panels, write ``stats.csv`` / ``stats.txt`` and, with ``extra["control"]``,
-    ``contrasts.txt`` (and print them unless ``quiet``)."""
+    ``contrasts.txt`` (and print them unless ``quiet``). A condition split into parts
+    counts as finished only when its parts hold all of its realizations (``configs``: each
+    condition's config, default the panel's own); the others are left out of the
+    contrasts, with a note."""
     panel = get_panel(name) if isinstance(name, str) else name
     out = Path(out)
     _check_panel_dir(panel, out)
@@ -487,6 +513,12 @@ def redraw(name: str | Panel, out: Path, quiet: bool = False) -> list[Path]:
         # contrasts of finished conditions only: a shorter run's AUC misses its best blocks
         games = {r.condition: r.games for r in table.rows}
         done = {k: d for k, d in dirs.items() if games[k] == figures.run_config(d).games}
+        for k in list(done):
+            missing = _parts_missing(dirs[k], (configs or {}).get(k) or condition_config(panel, k))
+            if missing is not None:
+                del done[k]
+                print(f"biodream: note: {k}: {missing}; left out of the contrasts",
+                      file=sys.stderr, flush=True)  # fmt: skip
         # the panel's pairs (extra["control"]: a label, labels, or pairs) among finished runs
         pairs = [
             (k, c)
