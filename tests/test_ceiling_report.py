@@ -47,6 +47,8 @@ def test_the_panel_is_the_protocol():
     ref, b, c, ceiling = cfgs.values()
     assert ref.phases.dream_branch == 10 and ref.phases.branch_dynamics == "model"
     assert b.phases.replay_updates == 10 and b.phases.dream_branch == 0
+    assert b.model.freeze_after == 0 == c.model.freeze_after  # no model use: model frozen
+    assert ref.model.freeze_after is None is ceiling.model.freeze_after
     assert c.phases.replay_updates == 1 and c.agent.lr_W == 2 * b.agent.lr_W
     assert ceiling.phases.branch_dynamics == "emulator" == ceiling.phases.branch_reward
     labels = list(p.conditions)

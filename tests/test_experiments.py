@@ -652,9 +652,7 @@ def test_fig4a_keeps_its_registered_contrasts_and_adds_the_equal_update_apart(tm
     assert rows[2].startswith(f"{equal} no dreaming ")  # the update against no dreaming
 
 
-def test_a_condition_whose_parts_are_not_all_there_is_left_out_of_the_contrasts(
-    tmp_path, capsys
-):
+def test_a_condition_whose_parts_are_not_all_there_is_left_out_of_the_contrasts(tmp_path, capsys):
     """A condition split into part<k>/ runs of 2000 games each, of which only realizations
     0-3 of 0-9 are there, is drawn and counted in stats.txt as what it is (R = 4), but
     stays out of contrasts.txt with a note until its parts hold every realization."""

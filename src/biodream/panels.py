@@ -343,15 +343,13 @@ def ceiling_confirmation(
     (c) is (b) itself (the sweep's best is lr x1 with 10 replays) it runs once, as (b)."""
     offset = f"realization_offset={CEILING_OFFSET}"
     b = "(b) 10 equal updates"
+    b_sets = [*_CEILING[b], _UNUSED_MODEL]  # no model use: its model frozen, as the sweep's
     conditions = {
         CEILING_REFERENCE: [*_BRANCHED, offset],
-        b: [*_CEILING[b], offset],
+        b: [*b_sets, offset],
     }
     c = f"(c) best learner: {learner[0]}"
-    # (b) with its model frozen is the same learner: its agent's numbers are (b)'s
-    same_as_b = resolve("authors", list(learner[1])) == resolve(
-        "authors", [*_CEILING[b], _UNUSED_MODEL]
-    )
+    same_as_b = resolve("authors", list(learner[1])) == resolve("authors", b_sets)
     if not same_as_b:
         conditions[c] = [*learner[1], offset]
     variant = ceiling[0]
