@@ -654,8 +654,9 @@ def test_fig4a_keeps_its_registered_contrasts_and_adds_the_equal_update_apart(tm
 
 def test_a_condition_whose_parts_are_not_all_there_is_left_out_of_the_contrasts(tmp_path, capsys):
     """A condition split into part<k>/ runs of 2000 games each, of which only realizations
-    0-3 of 0-9 are there, is drawn and counted in stats.txt as what it is (R = 4), but
-    stays out of contrasts.txt with a note until its parts hold every realization."""
+    0-3 of 0-9 are there, is not read as the condition:
+    stays out of the figure, stats.txt and contrasts.txt with a note until its parts hold
+    every realization."""
     p = panels.get_panel("fig4a")
     equal = "no dreaming, 1 equal update"
     rng = np.random.default_rng(0)
@@ -674,7 +675,8 @@ def test_a_condition_whose_parts_are_not_all_there_is_left_out_of_the_contrasts(
     text = (tmp_path / "contrasts.txt").read_text()
     assert f"left out: {equal}" in text and "secondary" not in text
     assert f"{equal}: its parts hold 4 of realizations 0..9" in capsys.readouterr().err
-    assert f"{equal} " in (tmp_path / "stats.txt").read_text()
+    stats_txt = (tmp_path / "stats.txt").read_text()  # a piece is not read as the whole
+    assert f"\n{equal} " not in stats_txt and "left out, not all of its parts" in stats_txt
     for k in (4, 6, 8):
         part(k)
     experiments.redraw(p, tmp_path, quiet=True)

@@ -14,6 +14,7 @@ import shutil
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import AbstractContextManager, ExitStack
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -495,17 +496,36 @@ def redraw(
     panels, write ``stats.csv`` / ``stats.txt`` and, with ``extra["control"]``,
     ``contrasts.txt`` (and print them unless ``quiet``). A condition split into parts
     counts as finished only when its parts hold all of its realizations (``configs``: each
-    condition's config, default the panel's own); the others are left out of the
-    contrasts, with a note."""
+    condition's config, default the panel's own); the others are left out of the figure,
+    the statistics and the contrasts, with a note (a piece is not read as the whole)."""
     panel = get_panel(name) if isinstance(name, str) else name
     out = Path(out)
     _check_panel_dir(panel, out)
+    partial = {}
+    for k, d in condition_dirs(panel, out).items():
+        missing = _parts_missing(d, (configs or {}).get(k) or condition_config(panel, k))
+        if missing is not None:
+            partial[k] = missing
+            print(f"biodream: note: {k}: {missing}; left out of the figure, stats and "
+                  "contrasts", file=sys.stderr, flush=True)  # fmt: skip
+    if partial and len(partial) < len(panel.conditions):
+        kept = {k: v for k, v in panel.conditions.items() if k not in partial}
+        panel = replace(panel, conditions=kept)
+    elif partial:
+        raise ExperimentError(f"{out}: every condition of {panel.name} is split into parts "
+                              "of which some are missing; nothing to draw")  # fmt: skip
     paths = figures.draw_panel(panel, out)
     if not panel.inspection:
         dirs = {k: d for k, d in condition_dirs(panel, out).items() if stats.run_parts(d)}
         table = stats.summarize(dirs, threshold=panel.extra.get("threshold", 0.0))
         paths.append(stats.write_stats(table, out / "stats.csv"))
         text = stats.format_table(table)
+        if partial:
+            text += (
+                "\n(left out, not all of its parts are there: "
+                + "; ".join(f"{k}: {why}" for k, why in partial.items())
+                + ")"
+            )
         write_text(out / "stats.txt", text + "\n")
         paths.append(out / "stats.txt")
         control = panel.extra.get("control")
@@ -513,12 +533,6 @@ def redraw(
         # contrasts of finished conditions only: a shorter run's AUC misses its best blocks
         games = {r.condition: r.games for r in table.rows}
         done = {k: d for k, d in dirs.items() if games[k] == figures.run_config(d).games}
-        for k in list(done):
-            missing = _parts_missing(dirs[k], (configs or {}).get(k) or condition_config(panel, k))
-            if missing is not None:
-                del done[k]
-                print(f"biodream: note: {k}: {missing}; left out of the contrasts",
-                      file=sys.stderr, flush=True)  # fmt: skip
         # the panel's pairs (extra["control"]: a label, labels, or pairs) among finished runs
         pairs = [
             (k, c)
@@ -536,7 +550,7 @@ def redraw(
                     "pre-registered test)\n"
                     + stats.format_contrasts(stats.contrasts(done, second, first), first)
                 )
-            unfinished = [k for k in dirs if k not in done]
+            unfinished = [k for k in dirs if k not in done] + list(partial)
             if unfinished:
                 contrast += f"\n(not finished, left out: {', '.join(unfinished)})"
             write_text(out / "contrasts.txt", contrast + "\n")
