@@ -684,6 +684,16 @@ def test_a_condition_whose_parts_are_not_all_there_is_left_out_of_the_contrasts(
     assert "left out" not in text and f"dreaming {equal} " in " ".join(text.split())
 
 
+def test_a_figure_of_nothing_but_missing_parts_is_a_one_line_error(tmp_path, capsys):
+    p = panels.select_conditions([panels.get_panel("fig4a")], only=["no dreaming"])[0]
+    cfg = condition_config(p, "no dreaming", games=20, preset="debug")
+    piece = cfg.model_copy(update={"realizations": 2})
+    write_done(condition_dirs(p, tmp_path)["no dreaming"] / "part0", piece, np.zeros((2, 20)))
+    with pytest.raises(ExperimentError, match="split into parts of which some are missing"):
+        experiments.redraw(p, tmp_path, quiet=True)
+    assert not (tmp_path / "stats.txt").exists()
+
+
 def test_the_confirmation_panel_is_the_pre_registered_protocol():
     p = panels.confirmation(
         ("reward baseline", ["phases.n_dreams=1", "phases.dream_baseline=0.99"], 1)

@@ -19,7 +19,7 @@ import numpy as np
 
 from . import stats
 from .config import Config, load_config
-from .figures import FigureError, run_config
+from .figures import FigureError, held_realizations, run_config
 from .panels import ExperimentError, Panel, condition_config, condition_dirs, get_panel
 from .scheduling import config_differences
 from .stats import Contrast, StatsError
@@ -39,14 +39,13 @@ def config_problems(cond_dir: Path, wanted: Config) -> list[str]:
     if len(parts) == 1:
         return config_differences(run_config(cond_dir), wanted, IGNORED)
     differs: list[str] = []
-    covered: list[int] = []
     for part in parts:
         cfg = load_config(str(part / "config.json"))
         differs += config_differences(cfg, wanted, (*IGNORED, *PIECE))
-        covered += range(cfg.realization_offset, cfg.realization_offset + cfg.realizations)
+    covered = held_realizations(cond_dir)
     lo, hi = wanted.realization_offset, wanted.realization_offset + wanted.realizations
-    if sorted(covered) != list(range(lo, hi)):
-        differs.append(f"realization_offset: parts cover {sorted(covered)}, not {lo}..{hi - 1}")
+    if covered != list(range(lo, hi)):
+        differs.append(f"realization_offset: parts cover {covered}, not {lo}..{hi - 1}")
     return sorted(set(differs))
 
 

@@ -475,11 +475,7 @@ def _parts_missing(cond: Path, wanted: Config) -> str | None:
     runs = [d for d in stats.condition_runs(cond) if (d / "config.json").exists()]
     if not runs or runs == [cond]:
         return None
-    held = sorted(
-        r
-        for cfg in map(read_config, runs)
-        for r in range(cfg.realization_offset, cfg.realization_offset + cfg.realizations)
-    )
+    held = figures.held_realizations(cond)
     lo, hi = wanted.realization_offset, wanted.realization_offset + wanted.realizations
     if held == list(range(lo, hi)):
         return None

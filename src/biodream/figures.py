@@ -62,6 +62,15 @@ def run_config(cond_dir: Path) -> Config:
     return load_config(str(parts[0] / "config.json"))
 
 
+def held_realizations(cond_dir: Path) -> list[int]:
+    """The realizations a condition's runs hold (itself or its ``part<k>/`` runs), sorted."""
+    runs = [p for p in stats.condition_runs(Path(cond_dir)) if (p / "config.json").exists()]
+    cfgs = [load_config(str(p / "config.json")) for p in runs]
+    return sorted(
+        r for c in cfgs for r in range(c.realization_offset, c.realization_offset + c.realizations)
+    )
+
+
 def kind(cfg: Config) -> str:
     """``planning``, ``dreaming`` or ``baseline``: what a condition adds to awake learning."""
     if cfg.phases.n_fut > 0:

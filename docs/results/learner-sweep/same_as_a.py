@@ -1,7 +1,8 @@
 """The sweep's "lr x1, 0 replays" (world model frozen: model.freeze_after=0) against the
 ceiling screening's (a) no model use (the same learner, its model learning): the agent's
 columns of metrics.csv must be equal, row for row (docs/results/ceiling-confirm/PROTOCOL.md,
-"Changes"). Prints what differs; exits 1 if any agent column differs.
+"Changes"). Prints what differs and both runs' CPU seconds; exits 1 if any agent column
+differs.
 
     python docs/results/learner-sweep/same_as_a.py
 """
@@ -9,6 +10,7 @@ columns of metrics.csv must be equal, row for row (docs/results/ceiling-confirm/
 from __future__ import annotations
 
 import csv
+import json
 import sys
 from pathlib import Path
 
@@ -36,6 +38,10 @@ def main() -> int:
         print(f"  {col:15s} equal in {same} of {len(a)} rows")
         bad |= col in AGENT and same != len(a)
     print("the agent's columns are equal row for row" if not bad else "the agent's columns DIFFER")
+    for name, path in (("sweep, model frozen", SWEEP), ("(a), model learning", A)):
+        t = json.loads((path.parent / "timing.json").read_text())
+        cpu = sum(block[3] for block in t["blocks"])  # [first game, games, wall s, CPU s]
+        print(f"  {name}: {cpu:.0f} s of CPU, {t['seconds']:.0f} s of wall (timing.json)")
     return int(bad)
 
 
