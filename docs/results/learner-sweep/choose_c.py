@@ -16,8 +16,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from biodream import stats
 from biodream.panels import LR_FACTORS, REPLAYS, condition_dirs, get_panel
 
