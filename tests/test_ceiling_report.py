@@ -58,7 +58,18 @@ def test_the_panel_is_the_protocol():
     assert len(same.conditions) == 3 and same.extra["control"] == [(CEILING, labels[1])]
 
 
-def test_no_verdict_before_the_screening_has_chosen(tmp_path, capsys):
+def test_the_registered_panel_is_the_screening_choice(tmp_path, capsys, monkeypatch):
+    # PROTOCOL.md "Chosen": the emulator's dynamics and true reward; (c) = lr x4, 1 replays
+    registered = panels.get_panel("ceiling-confirm")
+    assert registered == _panel("lr x4, 1 replays")
+    labels = list(registered.conditions)
+    assert labels[2] == "(c) best learner: lr x4, 1 replays" and labels[3] == CEILING
+    c = condition_config(registered, labels[2])
+    assert c.agent.lr_W == 0.004 == c.agent.lr_R_pi and c.phases.replay_updates == 1
+    # registered, with no run yet: no verdict
+    assert _report().main(tmp_path) == 1
+    assert "no verdict yet" in capsys.readouterr().out
+    monkeypatch.delitem(panels.PANELS, "ceiling-confirm")  # before the screening had chosen
     assert _report().main(tmp_path) == 1
     assert "not registered yet" in capsys.readouterr().out
 

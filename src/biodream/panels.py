@@ -329,6 +329,12 @@ def dynapse_confirmation(lr: str) -> Panel:
 CEILING_OFFSET = 200
 """The first realization of issue 25's confirmation: 200-229, never used before (screening
 0-9, issue 15's confirmation 100-129)."""
+CEILING_BEST = "ceiling: emulator dynamics, true reward"
+"""The screening's best ceiling condition (docs/results/ceiling-confirm/PROTOCOL.md,
+"Chosen": AUC -0.788, the largest of the three that use the emulator)."""
+LEARNER_BEST = "lr x4, 1 replays"
+"""Control (c), the learner sweep's best cell (AUC -0.532 of 16;
+docs/results/learner-sweep/choose_c.py)."""
 
 
 def ceiling_confirmation(
@@ -570,6 +576,9 @@ PANELS: dict[str, Panel] = {
             grid_axes=["agent Adam lr (x preset)", "replay updates per game"],
         ),
         dynapse_confirmation(DYNAPSE_LR),  # docs/results/dynapse-confirm/PROTOCOL.md
+        ceiling_confirmation(  # the screening's choices, docs/results/ceiling-confirm
+            (CEILING_BEST, _CEILING[CEILING_BEST]), (LEARNER_BEST, _SWEEP[LEARNER_BEST])
+        ),
         confirmation(  # the screening's selection, docs/dreams-that-pay.md
             ("10 short dreams of 5", _DREAM_VARIANTS["10 short dreams of 5"], 10),
             ("reward baseline", _DREAM_VARIANTS["reward baseline"], 1),
