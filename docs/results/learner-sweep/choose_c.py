@@ -57,7 +57,10 @@ def main(root: Path = HERE) -> int:
     # the protocol's rule: largest mean AUC to 3 decimals; ties: fewer replays, lower lr
     best = max(runs, key=lambda k: (round(float(aucs[k].mean()), 3), -grid[k][1], -grid[k][0]))
     f, n = grid[best]
-    print(f"\n(c), the best tuned learner without a model: {best} (the largest mean AUC, {aucs[best].mean():+.3f})")
+    mean = aucs[best].mean()
+    print(
+        f"\n(c), the best tuned learner without a model: {best} (the largest mean AUC, {mean:+.3f})"
+    )
     print("   options: " + " ".join(panel.conditions[best]))
     if (f, n) == (1.0, 10):
         print("   it is (b), 10 equal updates: the confirmation runs it once")
