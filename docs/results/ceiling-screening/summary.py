@@ -5,7 +5,8 @@ compared on its first G games only, and says so). Per condition: the AUC from ga
 (mean of the 50-game block means; mean ± s.e.m. over the 10 realizations), the last 250
 of those games, the block means at a few games, and the emulator steps per game of the
 ceiling's dreams. Then each pair of the screening (every condition against (a), each
-ceiling against the learned model's dreams) and the ceiling against (b): the shift of the
+ceiling against the learned model's dreams), the ceiling against (b), and the ceilings, the
+learned model's dreams and (b) against (c), the learner sweep's best cell: the shift of the
 mean AUC, the Hodges-Lehmann shift with its exact 95 % interval and the two-sided
 Mann-Whitney p (no correction: the screening is descriptive, it chooses; the test is the
 confirmation's).
@@ -29,6 +30,8 @@ CONDITIONS = {
     "ceiling: emulator dynamics, model reward": "ceiling-emulator-dynamics-model-reward",
     "ceiling: model dynamics, true reward": "ceiling-model-dynamics-true-reward",
     "ceiling: emulator dynamics, true reward": "ceiling-emulator-dynamics-true-reward",
+    # control (c), the learner sweep's best cell (docs/results/learner-sweep/choose_c.txt)
+    "(c) best learner: lr x4, 1 replays": "../learner-sweep/lr-x4-1-replays",
 }
 MARKS = (100, 250, 500, 750, 1000)
 
@@ -73,9 +76,11 @@ for label, m in runs.items():
     print(f"  emulator steps of its dreams: {sim_steps(HERE / CONDITIONS[label])}")
 print()
 ref = "10 short dreams of 5 (learned model)"
-pairs = [(k, "(a) no model use") for k in runs if k != "(a) no model use"]
+C = "(c) best learner: lr x4, 1 replays"
+pairs = [(k, "(a) no model use") for k in runs if k not in ("(a) no model use", C)]
 pairs += [(k, ref) for k in runs if k.startswith("ceiling")]
 pairs += [(k, "(b) 10 equal updates") for k in runs if k.startswith("ceiling") or k == ref]
+pairs += [(k, C) for k in runs if k.startswith("ceiling") or k in (ref, "(b) 10 equal updates")]
 print(f"{'pair (A vs B)':82s} mean shift   HL [95 % CI]               p (two-sided)")
 for a, b in pairs:
     if a not in runs or b not in runs:
