@@ -20,6 +20,7 @@ from biodream.panels import (
     Panel,
     condition_config,
     condition_dirs,
+    slug,
 )
 from biodream.runs import RECORD_FILES, done_record
 from biodream.scheduling import condition_tasks
@@ -206,11 +207,25 @@ def test_realizations_split_into_parts(tmp_path):
     again = condition_tasks(cfg, tmp_path, n_parts=1)
     assert [(c.realization_offset, d.name) for c, d in again] == [(3, "part3")]
     # more realizations: the finished ones are kept (same seed, same numbers), gaps filled
+    # where the split of all 6 into 2 would cut them (0-2, 3-5), not in smaller pieces
     more = condition_tasks(resolve("debug", realizations=6), tmp_path, n_parts=2)
-    assert [(c.realization_offset, c.realizations) for c, _ in more] == [(3, 1), (4, 2)]
+    assert [(c.realization_offset, c.realizations) for c, _ in more] == [(3, 3)]
+    more = condition_tasks(resolve("debug", realizations=9), tmp_path, n_parts=3)
+    assert [(c.realization_offset, c.realizations) for c, _ in more] == [(3, 3), (6, 3)]
     # parts beyond the realizations asked for are an error
     with pytest.raises(ExperimentError, match="realizations"):
         condition_tasks(resolve("debug", realizations=2), tmp_path)
+
+
+def test_a_resume_with_the_same_parts_makes_the_parts_first_meant(tmp_path):
+    # Fig 4A's case: 10 realizations in 5 parts, 4 recorded; the last gap is one part of 2
+    cfg = resolve("debug", realizations=10)
+    tasks = condition_tasks(cfg, tmp_path, n_parts=5)
+    assert [c.realization_offset for c, _ in tasks] == [0, 2, 4, 6, 8]
+    for c, d in tasks[:4]:
+        write_done(d, c, np.zeros((c.realizations, 4)))
+    left = condition_tasks(cfg, tmp_path, n_parts=5)
+    assert [(c.realization_offset, c.realizations, d.name) for c, d in left] == [(8, 2, "part8")]
 
 
 def test_split_runs_merge_in_the_loader(tmp_path):
@@ -584,6 +599,11 @@ def test_select_conditions_by_label_or_slug():
     assert [(p.name, list(p.conditions)) for p in out] == [("fig3d", ["planning n_fut=2"])]
     with pytest.raises(ExperimentError, match=r"no condition 'nope'.*planning-n-fut-2"):
         panels.select_conditions([fig3d], only=["nope"])
+    # --only's order is the order they run in with --order listed
+    backwards = list(reversed(fig3d.conditions))
+    (out,) = panels.select_conditions([fig3d], only=[slug(backwards[0]), *backwards[1:]])
+    assert list(out.conditions) == backwards
+    assert panels.select_conditions([fig3d], only=list(fig3d.conditions))[0] is fig3d
 
 
 def test_dream_variants_panel_runs(tmp_path):

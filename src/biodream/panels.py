@@ -609,9 +609,10 @@ def get_panel(name: str) -> Panel:
 def select_conditions(
     panels: Sequence[Panel], only: Sequence[str] = (), skip: Sequence[str] = ()
 ) -> list[Panel]:
-    """``panels`` with only the conditions named in ``only`` (all if empty) and none of
-    ``skip`` (labels or their slugs); a panel left without conditions is dropped. A name
-    that matches no condition of any panel raises :class:`ExperimentError`."""
+    """``panels`` with only the conditions named in ``only`` (all if empty), in the order
+    ``only`` names them (so ``--order listed`` runs them so), and none of ``skip`` (labels
+    or their slugs); a panel left without conditions is dropped. A name that matches no
+    condition of any panel raises :class:`ExperimentError`."""
     known = {n for p in panels for label in p.conditions for n in (label, slug(label))}
     only, skip = _rejoin(only, known), _rejoin(skip, known)
     unknown = [n for n in [*only, *skip] if n not in known]
@@ -623,11 +624,16 @@ def select_conditions(
         names = {label, slug(label)}
         return (not only or bool(names & set(only))) and not names & set(skip)
 
+    def rank(label: str) -> int:
+        return min((i for i, n in enumerate(only) if n in (label, slug(label))), default=0)
+
     out = []
     for p in panels:
-        conditions = {k: v for k, v in p.conditions.items() if keep(k)}
+        kept = sorted((k for k in p.conditions if keep(k)), key=rank)  # stable: all if no only
+        conditions = {k: p.conditions[k] for k in kept}
         if conditions:
-            out.append(p if conditions == p.conditions else replace(p, conditions=conditions))
+            same = list(conditions) == list(p.conditions)  # order included
+            out.append(p if same else replace(p, conditions=conditions))
     return out
 
 

@@ -105,12 +105,16 @@ def condition_tasks(cfg: Config, cond_dir: Path, n_parts: int = 1) -> list[tuple
                 f"{cond_dir} holds parts for realizations {sorted(covered)}, not {lo}..{hi - 1}; "
                 "delete that directory or choose another --out"
             )
-        # parts not started yet (no config.json) fill the gaps between the saved ones
+        # parts not started yet (no config.json) fill the gaps between the saved ones, cut
+        # where the split of all R realizations into n_parts would cut them (so a resume
+        # with the same --parts makes the parts the first run meant, not smaller ones)
         bounds = [lo, *(b for o, m in spans for b in (o, o + m)), hi]
-        gaps = [(a, b - a) for a, b in zip(bounds[::2], bounds[1::2], strict=True) if b > a]
-        pieces = [_piece(cfg, o, m) for o, m in spans] + [
-            p for o, m in gaps for p in _split(_piece(cfg, o, m), n_parts)
-        ]
+        gaps = [(a, b) for a, b in zip(bounds[::2], bounds[1::2], strict=True) if b > a]
+        cuts = [c.realization_offset for c in _split(cfg, n_parts)]
+        pieces = [_piece(cfg, o, m) for o, m in spans]
+        for a, b in gaps:
+            edges = [a, *(x for x in cuts if a < x < b), b]
+            pieces += [_piece(cfg, x, y - x) for x, y in zip(edges[:-1], edges[1:], strict=True)]
         pieces.sort(key=lambda c: c.realization_offset)
     if len(pieces) == 1 and not existing:
         planned = [(cfg, cond_dir)]

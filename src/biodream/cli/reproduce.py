@@ -70,7 +70,8 @@ def add_parser(sub) -> None:
         type=name_list,
         default=[],
         metavar="COND[,COND]",
-        help="run only these conditions (labels or directory names, e.g. planning-n-fut-2)",
+        help="run only these conditions (labels or directory names, e.g. planning-n-fut-2); "
+        "with --order listed they start in the order given",
     )
     r.add_argument(
         "--skip",
