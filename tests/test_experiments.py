@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 import re
 from pathlib import Path
@@ -808,3 +809,37 @@ def test_reproduce_seed_and_dtype_reach_the_config_typed():
     for panel in PANELS.values():
         for sets in panel.conditions.values():
             assert not any(s.split("=")[0] in ("seed", "dtype") for s in sets), panel.name
+
+
+def test_status_counts_the_realizations_no_part_holds_yet(tmp_path):
+    """`reproduce --status` of a condition split into parts: a row for the realizations no
+    part holds yet, at the started parts' CPU pace per realization-game."""
+    import torch
+    from safetensors.torch import save_file
+
+    from biodream.experiments import panel_status
+
+    panel = PANELS["fig3d"]
+    label, cond = next(iter(condition_dirs(panel, tmp_path).items()))
+    cfg = condition_config(panel, label)  # 10 realizations x 2000 games
+    (piece, d), *_ = condition_tasks(cfg, cond, n_parts=5)  # part0: realizations 0-1
+    d.mkdir(parents=True)
+    (d / "config.json").write_text(piece.to_json())
+    (d / "checkpoint").mkdir()
+    save_file({"none": torch.zeros(1)}, str(d / "checkpoint" / "state.safetensors"),
+              {"games_done": "100"})  # fmt: skip
+    # 1 CPU s per game for 2 realizations: 0.5 s per realization-game
+    blocks = [[0, 50, 50.0, 50.0], [50, 50, 50.0, 50.0]]
+    (d / "timing.json").write_text(json.dumps({"seconds": 100.0, "blocks": blocks}))
+    rows = [r for r in panel_status(panel, tmp_path) if r["condition"].startswith(label)]
+    assert [r["condition"] for r in rows] == [
+        f"{label} (part0)",
+        f"{label} (realizations 2-9: 8 in no part yet)",
+    ]
+    assert rows[0]["left"] == 1900.0  # its own 1900 games at 1 s
+    assert rows[1]["state"] == "not started" and rows[1]["left"] == 0.5 * 8 * 2000
+    # every realization held: no such row
+    for c, dd in condition_tasks(cfg, cond, n_parts=5)[1:]:
+        write_done(dd, c, np.zeros((c.realizations, 2000)))
+    rows = [r for r in panel_status(panel, tmp_path) if r["condition"].startswith(label)]
+    assert len(rows) == 5 and not any("no part yet" in r["condition"] for r in rows)

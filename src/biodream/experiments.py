@@ -359,7 +359,9 @@ def panel_status(panel: Panel, out: Path) -> list[dict[str, Any]]:
     directory (or each of its ``part<k>/`` runs) its state (done, running, stopped, not
     started), games done of its config's, its training (wall) seconds so far and the
     seconds of one core left at the pace of its last blocks (``timing.json``; None when
-    unknown)."""
+    unknown). A condition split into parts has one more row for the realizations no part
+    holds yet, its time left estimated at the CPU pace per realization-game of its started
+    parts."""
     rows = []
     for label, cond in condition_dirs(panel, Path(out)).items():
         if is_regular(cond / FROM_RUN):  # drawn from another panel's run: nothing trains
@@ -405,8 +407,45 @@ def panel_status(panel: Panel, out: Path) -> list[dict[str, Any]]:
                 "seconds": seconds,
                 "left": 0.0 if state in ("done", "data only")
                 else None if pace is None else pace * (total - done),
+                "pace": pace, "realizations": _realizations(d),
             })  # fmt: skip
+        if runs != [cond]:
+            rows += _parts_not_started(panel, label, cond, rows)
+    for r in rows:
+        r.pop("pace", None)
+        r.pop("realizations", None)
     return rows
+
+
+def _realizations(run_dir: Path) -> int:
+    try:
+        return read_config(run_dir).realizations
+    except RunError:
+        return 0
+
+
+def _parts_not_started(
+    panel: Panel, label: str, cond: Path, rows: list[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """The row of the realizations that no ``part<k>/`` of ``cond`` holds yet (none if all
+    are held); its time left at the started parts' CPU seconds per realization-game."""
+    wanted = condition_config(panel, label)
+    lo, hi = wanted.realization_offset, wanted.realization_offset + wanted.realizations
+    try:
+        held = set(figures.held_realizations(cond))
+    except (RunError, OSError, ValueError):
+        return []
+    left = [r for r in range(lo, hi) if r not in held]
+    if not left:
+        return []
+    own = [r for r in rows if r["run"].parent == cond and r.get("pace") and r["realizations"]]
+    per = sum(r["pace"] / r["realizations"] for r in own) / len(own) if own else None
+    span = f"{left[0]}-{left[-1]}" if left == list(range(left[0], left[-1] + 1)) else "…"
+    return [{
+        "condition": f"{label} (realizations {span}: {len(left)} in no part yet)", "run": cond,
+        "state": "not started", "games": 0, "of": wanted.games, "seconds": 0.0,
+        "left": None if per is None else per * len(left) * wanted.games,
+    }]  # fmt: skip
 
 
 def format_status(panel: Panel, out: Path, rows: list[dict[str, Any]]) -> str:
