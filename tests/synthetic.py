@@ -3,9 +3,23 @@
 from __future__ import annotations
 
 import csv
+import importlib.util
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
+
+
+def load_script(path: Path) -> ModuleType:
+    """A report script of docs/results (not a package) as a module, to call its main()."""
+    spec = importlib.util.spec_from_file_location(f"script_{path.parent.name}_{path.stem}", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
 
 COLUMNS = (
     "realization seed game interactions reward model_xi_error model_r_error entropy "

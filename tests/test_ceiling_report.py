@@ -5,24 +5,20 @@ foreign, and the pre-registered rule (shift >= 0.2 and Holm p < 0.05 against bot
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
-from synthetic import write_done
+from synthetic import RESULTS, load_script, write_done
 
 from biodream import panels
 from biodream.panels import condition_config, condition_dirs
 
-SCRIPT = Path(__file__).resolve().parents[1] / "docs" / "results" / "ceiling-confirm" / "report.py"
+SCRIPT = RESULTS / "ceiling-confirm" / "report.py"
 CEILING = "ceiling: emulator dynamics, true reward"
 
 
 def _report():
-    spec = importlib.util.spec_from_file_location("ceiling_report", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(SCRIPT)
 
 
 def _panel(learner="lr x2, 1 replays"):

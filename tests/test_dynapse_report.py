@@ -6,25 +6,21 @@ answer is known, and the screening's lr rule."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
-from synthetic import write_done
+from synthetic import RESULTS, load_script, write_done
 
 from biodream import panels
 from biodream.panels import condition_config, condition_dirs
 
-HERE = Path(__file__).resolve().parents[1] / "docs" / "results" / "dynapse-confirm"
+HERE = RESULTS / "dynapse-confirm"
 EQUAL, NONE = "no dreaming, 1 equal update", "no dreaming"
 
 
 def _load(name: str):
-    spec = importlib.util.spec_from_file_location(f"dynapse_{name}", HERE / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(HERE / f"{name}.py")
 
 
 def _write(root: Path, p, lift: dict[str, float], games: int = 2000, seed: int = 0) -> None:

@@ -5,22 +5,18 @@ then to the lower learning rate (docs/results/ceiling-confirm/PROTOCOL.md, "Sele
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
-from synthetic import write_done
+from synthetic import RESULTS, load_script, write_done
 
 from biodream.panels import condition_config, condition_dirs, get_panel
 
-SCRIPT = Path(__file__).resolve().parents[1] / "docs" / "results" / "learner-sweep" / "choose_c.py"
+SCRIPT = RESULTS / "learner-sweep" / "choose_c.py"
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("choose_c", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(SCRIPT)
 
 
 def _write(root: Path, lift: dict[str, float], skip: str = "") -> None:

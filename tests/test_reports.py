@@ -4,22 +4,18 @@ p < 0.05 against both controls) on synthetic runs where the answer is known."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
-from synthetic import write_done
+from synthetic import RESULTS, load_script, write_done
 
 from biodream.panels import condition_config, condition_dirs, get_panel
 
-SCRIPT = Path(__file__).resolve().parents[1] / "docs" / "results" / "dream-confirm" / "report.py"
+SCRIPT = RESULTS / "dream-confirm" / "report.py"
 
 
 def _report():
-    spec = importlib.util.spec_from_file_location("confirm_report", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(SCRIPT)
 
 
 def _write(root: Path, lift: dict[str, float], games: int = 2000) -> None:
