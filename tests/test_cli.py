@@ -413,6 +413,7 @@ def test_bench_trend_smoke(tmp_path):
 def test_encoder_train_refuses_bad_training_options():
     assert "must be > 0" in one_line(biodream("encoder", "train", "--lr", "0"))
     assert "must be >= 1" in one_line(biodream("encoder", "train", "--batch-size", "0"))
+    assert "must be >= 1 (got -2)" in one_line(biodream("reproduce", "fig2c", "--parts", "-2"))
     assert "pool" in one_line(biodream("encoder", "train", "--arch", "paper", "--pool", "2"))
     assert "pool" in one_line(biodream("encoder", "train", "--pool", "3"))
     p = biodream("encoder", "train", "--help")

@@ -74,9 +74,9 @@ def nonneg(text: str) -> int:
 
 
 def positive(text: str) -> int:
-    v = nonneg(text)
-    if v == 0:
-        raise argparse.ArgumentTypeError("must be >= 1 (got 0)")
+    v = _number(text, int, "an integer")
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1 (got {v})")
     return v
 
 
