@@ -12,6 +12,7 @@ from synthetic import RESULTS, load_script, write_done
 
 from biodream import panels
 from biodream.panels import condition_config, condition_dirs
+from biodream.scheduling import condition_tasks
 
 SCRIPT = RESULTS / "ceiling-confirm" / "report.py"
 CEILING = "ceiling: emulator dynamics, true reward"
@@ -100,3 +101,31 @@ def test_the_verdict_follows_the_pre_registered_rule(tmp_path, capsys):
     _write(tmp_path / "flat", p, {})
     assert _report().main(tmp_path / "flat", p) == 0
     assert f"{CEILING}: does not pay" in capsys.readouterr().out
+
+
+def test_the_verdict_reads_the_confirmation_in_its_six_parts(tmp_path, capsys):
+    """As it runs (`reproduce ceiling-confirm --parts 6`): each condition in part200 ...
+    part225 of 5 realizations; no verdict while one part is missing, the verdict once all
+    are in, the same as from one run per condition."""
+    p = panels.get_panel("ceiling-confirm")
+    rng = np.random.default_rng(1)
+    lift = {CEILING: 0.5}
+    pieces = []
+    for label, d in condition_dirs(p, tmp_path).items():
+        for piece, part in condition_tasks(condition_config(p, label), d, n_parts=6):
+            rewards = -1.0 + lift.get(label, 0.0) + 0.05 * rng.standard_normal((5, 2000))
+            pieces.append((part, piece, rewards))
+    assert sorted({part.name for part, _, _ in pieces}) == [f"part{200 + 5 * k}" for k in range(6)]
+    for part, piece, rewards in pieces[:-1]:
+        write_done(part, piece, rewards)
+    assert _report().main(tmp_path) == 1
+    assert "no verdict yet" in capsys.readouterr().out
+    write_done(*pieces[-1])
+    assert _report().main(tmp_path) == 0
+    assert f"{CEILING}: PAYS" in capsys.readouterr().out
+    # a part of realizations outside 200-229 (the screening's 0-4) is foreign, not unfinished
+    part, piece, rewards = pieces[0]
+    write_done(part.parent / "part0", piece.model_copy(update={"realization_offset": 0}), rewards)
+    assert _report().main(tmp_path) == 1
+    out = capsys.readouterr().out
+    assert "not the pre-registered config" in out and "parts cover" in out

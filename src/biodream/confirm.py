@@ -31,8 +31,9 @@ PIECE = ("realization_offset", "realizations")
 
 
 def config_problems(cond_dir: Path, wanted: Config) -> list[str]:
-    """How the saved config(s) of a condition differ from the panel's (parts must cover
-    exactly its realizations)."""
+    """How the saved config(s) of a condition differ from the panel's: parts may hold only
+    the panel's realizations, each once (parts not there yet leave the condition unfinished,
+    which :func:`ready_runs` says, not foreign)."""
     parts = [p for p in stats.run_parts(cond_dir) if (p / "config.json").exists()]
     if not parts:
         raise FigureError(f"{cond_dir}: no config.json (nor part*/config.json)")
@@ -44,7 +45,7 @@ def config_problems(cond_dir: Path, wanted: Config) -> list[str]:
         differs += config_differences(cfg, wanted, (*IGNORED, *PIECE))
     covered = held_realizations(cond_dir)
     lo, hi = wanted.realization_offset, wanted.realization_offset + wanted.realizations
-    if covered != list(range(lo, hi)):
+    if len(set(covered)) < len(covered) or not set(covered) <= set(range(lo, hi)):
         differs.append(f"realization_offset: parts cover {covered}, not {lo}..{hi - 1}")
     return sorted(set(differs))
 
