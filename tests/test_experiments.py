@@ -843,3 +843,18 @@ def test_status_counts_the_realizations_no_part_holds_yet(tmp_path):
         write_done(dd, c, np.zeros((c.realizations, 2000)))
     rows = [r for r in panel_status(panel, tmp_path) if r["condition"].startswith(label)]
     assert len(rows) == 5 and not any("no part yet" in r["condition"] for r in rows)
+
+
+def test_stats_txt_notes_a_run_smaller_than_its_protocol(tmp_path):
+    """`biodream figure` on a -B 2 --games 100 run of fig2c says in stats.txt that it is
+    not the protocol's 10 x 2000; a run as large as it was asked for has no such note."""
+    p = panels.get_panel("fig2c")
+    configs = {k: condition_config(p, k, realizations=2, games=100) for k in p.conditions}
+    for label, d in condition_dirs(p, tmp_path).items():
+        write_done(d, configs[label], np.zeros((2, 100)))
+    experiments.redraw(p, tmp_path, quiet=True)
+    text = (tmp_path / "stats.txt").read_text()
+    assert "fewer realizations x games than the protocol" in text
+    assert all(f"{k}: 2 x 100 of 10 x 2000" in text for k in p.conditions)
+    experiments.redraw(p, tmp_path, quiet=True, configs=configs)  # as `reproduce -B 2` draws it
+    assert "fewer realizations" not in (tmp_path / "stats.txt").read_text()

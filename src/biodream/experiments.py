@@ -521,6 +521,22 @@ def _parts_missing(cond: Path, wanted: Config) -> str | None:
     return f"its parts hold {len(held)} of realizations {lo}..{hi - 1}"
 
 
+def _below_protocol(
+    panel: Panel, table: stats.StatsTable, configs: Mapping[str, Config] | None
+) -> str:
+    """A note for stats.txt on the conditions with fewer realizations or games than their
+    protocol (``configs``' where given, else the panel's own): a smaller or unfinished run."""
+    short = []
+    for r in table.rows:
+        cfg = (configs or {}).get(r.condition) or condition_config(panel, r.condition)
+        want = (cfg.realizations, cfg.games)
+        if r.realizations < want[0] or r.games < want[1]:
+            short.append(f"{r.condition}: {r.realizations} x {r.games} of {want[0]} x {want[1]}")
+    if not short:
+        return ""
+    return "\n(fewer realizations x games than the protocol: " + "; ".join(short) + ")"
+
+
 def redraw(
     name: str | Panel,
     out: Path,
@@ -561,6 +577,7 @@ def redraw(
                 + "; ".join(f"{k}: {why}" for k, why in partial.items())
                 + ")"
             )
+        text += _below_protocol(panel, table, configs)
         write_text(out / "stats.txt", text + "\n")
         paths.append(out / "stats.txt")
         control = panel.extra.get("control")
