@@ -6,6 +6,7 @@ import csv
 import json
 import math
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -843,6 +844,49 @@ def test_status_counts_the_realizations_no_part_holds_yet(tmp_path):
         write_done(dd, c, np.zeros((c.realizations, 2000)))
     rows = [r for r in panel_status(panel, tmp_path) if r["condition"].startswith(label)]
     assert len(rows) == 5 and not any("no part yet" in r["condition"] for r in rows)
+
+
+def test_status_shows_the_parts_recorded_in_recorded(tmp_path):
+    """`reproduce --status --recorded DIR`: the parts committed in DIR that --out lacks are
+    rows of their own (`recorded` where reproduce --recorded takes them as done, `data only`
+    without a believed DONE), their realizations count as held, and a part --out has is
+    shown once, from --out."""
+    from biodream.experiments import format_status, panel_status
+
+    panel = PANELS["fig3d"]
+    out, rec = tmp_path / "out", tmp_path / "rec"
+    label, cond = next(iter(condition_dirs(panel, out).items()))
+    record = condition_dirs(panel, rec)[label]
+    cfg = condition_config(panel, label)  # 10 realizations x 2000 games
+    tasks = condition_tasks(cfg, cond, n_parts=5)
+    (c0, d0), (c1, d1), (c2, d2) = tasks[:3]
+    d0.mkdir(parents=True)
+    (d0 / "config.json").write_text(c0.to_json())  # part0 here: started, nothing done
+    for c, d in ((c0, d0), (c1, d1), (c2, d2)):  # part0, part2, part4 committed there
+        r = record / d.name
+        write_done(r, c, np.zeros((c.realizations, c.games)))
+        if d == d1:
+            (r / "DONE").write_text(done_record(r))  # believed: the checksums hold
+        for extra in ("checkpoint", "weights.safetensors"):  # a record holds no weights
+            p = r / extra
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+    rows = [r for r in panel_status(panel, out, rec) if r["condition"].startswith(label)]
+    assert [(r["condition"], r["state"]) for r in rows] == [
+        (f"{label} (part0)", "stopped"),
+        (f"{label} (part2)", "recorded"),
+        (f"{label} (part4)", "data only"),
+        (f"{label} (realizations 6-9: 4 in no part yet)", "not started"),
+    ]
+    assert rows[1]["run"] == record / d1.name and rows[1]["left"] == 0.0
+    assert "recorded: a finished run's committed record" in format_status(
+        panel, out, panel_status(panel, out, rec)
+    )
+    # without --recorded only --out's part is seen
+    rows = [r for r in panel_status(panel, out) if r["condition"].startswith(label)]
+    assert [r["condition"] for r in rows] == [
+        f"{label} (part0)",
+        f"{label} (realizations 2-9: 8 in no part yet)",
+    ]
 
 
 def test_stats_txt_notes_a_run_smaller_than_its_protocol(tmp_path):

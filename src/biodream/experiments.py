@@ -28,7 +28,14 @@ from biodream.panels import (
     get_panel,
     slug,
 )
-from biodream.runs import RunError, being_written, checkpoint_games, read_config, run_finished
+from biodream.runs import (
+    RunError,
+    being_written,
+    checkpoint_games,
+    read_config,
+    run_finished,
+    run_recorded,
+)
 from biodream.safe_io import ensure_dir, hold_lock, is_regular, read_text, write_text
 from biodream.scheduling import (
     copy_run,
@@ -339,6 +346,10 @@ RECENT_BLOCKS = 4
 they held CPU time)."""
 
 
+FINISHED_STATES = ("done", "data only", "recorded", "drawn")
+"""``--status`` states of a run with nothing left to train."""
+
+
 def games_recorded(run_dir: Path) -> int:
     """Games that every realization of ``run_dir`` has in its metrics.csv (0: none or
     unreadable): what a run copied without its checkpoint (committed data) has done."""
@@ -354,92 +365,123 @@ def games_recorded(run_dir: Path) -> int:
     return min((len(g) for g in games.values()), default=0)
 
 
-def panel_status(panel: Panel, out: Path) -> list[dict[str, Any]]:
+def panel_status(panel: Panel, out: Path, recorded: Path | None = None) -> list[dict[str, Any]]:
     """How far each run of ``panel`` under ``out`` is, without touching it: per condition
     directory (or each of its ``part<k>/`` runs) its state (done, running, stopped, not
     started), games done of its config's, its training (wall) seconds so far and the
     seconds of one core left at the pace of its last blocks (``timing.json``; None when
-    unknown). A condition split into parts has one more row for the realizations no part
-    holds yet, its time left estimated at the CPU pace per realization-game of its started
-    parts."""
-    rows = []
+    unknown). ``recorded`` (``--recorded``: committed records of finished runs, the panel's
+    own folder): the runs recorded there that ``out`` lacks are shown too. A finished run's
+    committed record (``DONE``, no weights: :func:`run_recorded`, what ``reproduce
+    --recorded`` takes as done) is ``recorded``; every game in ``metrics.csv`` without such
+    a ``DONE`` is ``data only``. A
+    condition split into parts has one more row for the realizations no part holds yet,
+    its time left estimated at the CPU pace per realization-game of its started parts."""
+    rows: list[dict[str, Any]] = []
+    records = condition_dirs(panel, Path(recorded)) if recorded is not None else {}
     for label, cond in condition_dirs(panel, Path(out)).items():
         if is_regular(cond / FROM_RUN):  # drawn from another panel's run: nothing trains
             rows.append({"condition": label, "run": cond, "state": "drawn", "games": 0,
                          "of": 0, "seconds": 0.0, "left": 0.0})  # fmt: skip
             continue
-        runs = [d for d in stats.condition_runs(cond) if (d / "config.json").exists()]
+        record = records.get(label)
+        runs = _status_runs(cond, record)
         if not runs:
             rows.append(
                 {"condition": label, "run": cond, "state": "not started", "games": 0,
                  "of": panel.games, "seconds": 0.0, "left": None}
             )  # fmt: skip
             continue
-        for d in runs:
-            try:
-                total = read_config(d).games
-            except RunError:
-                rows.append({"condition": label, "run": d, "state": "unreadable", "games": 0,
-                             "of": panel.games, "seconds": 0.0, "left": None})  # fmt: skip
-                continue
-            done = max(checkpoint_games(d), 0)
-            recorded = games_recorded(d)  # metrics.csv: committed data has no checkpoint
-            try:
-                timing = json.loads(read_text(d / "timing.json"))  # regular, bounded
-                # CPU seconds where the block has them (one core's time, whatever the load)
-                blocks = [(int(b[1]), float(b[-1])) for b in timing.get("blocks", [])]
-                seconds = float(timing.get("seconds", 0.0))
-            except (OSError, ValueError, TypeError, IndexError, AttributeError, RunError):
-                blocks, seconds = [], 0.0
-            recent = [b for b in blocks if b[0] > 0][-RECENT_BLOCKS:]
-            pace = sum(t for _, t in recent) / sum(n for n, _ in recent) if recent else None
-            state = (
-                "done" if run_finished(d)
-                else "running" if being_written(d)
-                else "data only" if recorded >= total and not done
-                else "stopped"
-            )  # fmt: skip
-            if state == "data only":
-                done = total
-            rows.append({
-                "condition": label + (f" ({d.name})" if d != cond else ""), "run": d,
-                "state": state, "games": total if state == "done" else done, "of": total,
-                "seconds": seconds,
-                "left": 0.0 if state in ("done", "data only")
-                else None if pace is None else pace * (total - done),
-                "pace": pace, "realizations": _realizations(d),
-            })  # fmt: skip
-        if runs != [cond]:
-            rows += _parts_not_started(panel, label, cond, rows)
+        own = []
+        for d, cfg in runs:
+            name = label + (f" ({d.name})" if d not in (cond, record) else "")
+            if cfg is None:
+                own.append({"condition": name, "run": d, "state": "unreadable", "games": 0,
+                            "of": panel.games, "seconds": 0.0, "left": None})  # fmt: skip
+            else:
+                own.append(_run_status(name, d, cfg))
+        rows += own
+        if [d for d, _ in runs] not in ([cond], [record]):
+            held = {
+                r for _, c in runs if c is not None
+                for r in range(c.realization_offset, c.realization_offset + c.realizations)
+            }  # fmt: skip
+            rows += _parts_not_started(panel, label, cond, own, held)
     for r in rows:
         r.pop("pace", None)
         r.pop("realizations", None)
     return rows
 
 
-def _realizations(run_dir: Path) -> int:
+def _status_runs(cond: Path, record: Path | None) -> list[tuple[Path, Config | None]]:
+    """The runs ``--status`` shows for one condition, in order of their first realization:
+    those under ``cond`` with a ``config.json`` and, from ``record`` (its committed
+    records), the runs ``cond`` lacks (a ``part<k>`` of another name, or the whole
+    condition where ``cond`` has no run); each with its config (None: unreadable)."""
+    runs = [d for d in stats.condition_runs(cond) if (d / "config.json").exists()]
+    if record is not None and runs != [cond]:
+        kept = [d for d in stats.condition_runs(record) if (d / "config.json").exists()]
+        if kept == [record]:
+            runs = runs or [record]
+        else:
+            names = {d.name for d in runs}
+            runs += [d for d in kept if d.name not in names]
+
+    def config(d: Path) -> Config | None:
+        try:
+            return read_config(d)
+        except RunError:
+            return None
+
+    pairs = [(d, config(d)) for d in runs]
+    return sorted(pairs, key=lambda dc: -1 if dc[1] is None else dc[1].realization_offset)
+
+
+def _run_status(name: str, d: Path, cfg: Config) -> dict[str, Any]:
+    """One row of :func:`panel_status`: the state, games and time of the run in ``d``."""
+    total = cfg.games
+    done = max(checkpoint_games(d), 0)
+    recorded = games_recorded(d)  # metrics.csv: committed data has no checkpoint
     try:
-        return read_config(run_dir).realizations
-    except RunError:
-        return 0
+        timing = json.loads(read_text(d / "timing.json"))  # regular, bounded
+        # CPU seconds where the block has them (one core's time, whatever the load)
+        blocks = [(int(b[1]), float(b[-1])) for b in timing.get("blocks", [])]
+        seconds = float(timing.get("seconds", 0.0))
+    except (OSError, ValueError, TypeError, IndexError, AttributeError, RunError):
+        blocks, seconds = [], 0.0
+    recent = [b for b in blocks if b[0] > 0][-RECENT_BLOCKS:]
+    pace = sum(t for _, t in recent) / sum(n for n, _ in recent) if recent else None
+    state = (
+        "done" if run_finished(d)
+        else "recorded" if run_recorded(d)
+        else "running" if being_written(d)
+        else "data only" if recorded >= total and not done
+        else "stopped"
+    )  # fmt: skip
+    if state in ("data only", "recorded"):
+        done = total
+    return {
+        "condition": name, "run": d, "state": state,
+        "games": total if state == "done" else done, "of": total, "seconds": seconds,
+        "left": 0.0 if state in FINISHED_STATES else None if pace is None
+        else pace * (total - done),
+        "pace": pace, "realizations": cfg.realizations,
+    }  # fmt: skip
 
 
 def _parts_not_started(
-    panel: Panel, label: str, cond: Path, rows: list[dict[str, Any]]
+    panel: Panel, label: str, cond: Path, own: list[dict[str, Any]], held: set[int]
 ) -> list[dict[str, Any]]:
-    """The row of the realizations that no ``part<k>/`` of ``cond`` holds yet (none if all
-    are held); its time left at the started parts' CPU seconds per realization-game."""
+    """The row of the realizations that no ``part<k>/`` run of the condition holds yet
+    (``held``: those its runs hold; none if all are held), its time left at the CPU pace
+    per realization-game of its runs (``own``: their rows)."""
     wanted = condition_config(panel, label)
     lo, hi = wanted.realization_offset, wanted.realization_offset + wanted.realizations
-    try:
-        held = set(figures.held_realizations(cond))
-    except (RunError, OSError, ValueError):
-        return []
     left = [r for r in range(lo, hi) if r not in held]
     if not left:
         return []
-    own = [r for r in rows if r["run"].parent == cond and r.get("pace") and r["realizations"]]
-    per = sum(r["pace"] / r["realizations"] for r in own) / len(own) if own else None
+    paced = [r for r in own if r.get("pace") and r.get("realizations")]
+    per = sum(r["pace"] / r["realizations"] for r in paced) / len(paced) if paced else None
     span = f"{left[0]}-{left[-1]}" if left == list(range(left[0], left[-1] + 1)) else "…"
     return [{
         "condition": f"{label} (realizations {span}: {len(left)} in no part yet)", "run": cond,
@@ -467,9 +509,15 @@ def format_status(panel: Panel, out: Path, rows: list[dict[str, Any]]) -> str:
         lines.append(f"  drawn: from another panel's trained run (its {FROM_RUN} says which)")
     if any(r["state"] == "data only" for r in rows):
         lines.append(
-            "  data only: every game in metrics.csv, no checkpoint or weights (committed data)"
+            "  data only: every game in metrics.csv, no checkpoint, weights or DONE (committed "
+            "data that reproduce --recorded does not take as done)"
         )
-    left = [r["left"] for r in rows if r["state"] not in ("done", "data only", "drawn")]
+    if any(r["state"] == "recorded" for r in rows):
+        lines.append(
+            "  recorded: a finished run's committed record (DONE, no weights; "
+            "reproduce --recorded takes it as done)"
+        )
+    left = [r["left"] for r in rows if r["state"] not in FINISHED_STATES]
     if left:
         unknown = sum(x is None for x in left)
         lines.append(

@@ -92,7 +92,8 @@ def add_parser(sub) -> None:
         "--status",
         action="store_true",
         help="train nothing: show how far each condition is in --out (done, running, stopped, "
-        "games, hours trained, an estimate of the hours of one core left at its recent CPU pace)",
+        "games, hours trained, an estimate of the hours of one core left at its recent CPU pace) "
+        "and, with --recorded, which runs are committed there",
     )
     r.add_argument("--json", action="store_true", help="with --status: print it as JSON")
     r.add_argument(
@@ -158,11 +159,18 @@ def run(a: argparse.Namespace) -> int:
     if a.status:
         from ..experiments import format_status, panel_status
 
+        rec = _recorded_dir(a.recorded)
+        status = {
+            p.name: panel_status(
+                p, out, None if rec is None else rec if len(panels) == 1 else rec / p.name
+            )  # fmt: skip
+            for p, out in zip(panels, outs, strict=True)
+        }
         if a.json:
-            print_json({p.name: panel_status(p, out) for p, out in zip(panels, outs, strict=True)})
+            print_json(status)
             return 0
         for p, out in zip(panels, outs, strict=True):
-            print(format_status(p, out, panel_status(p, out)))
+            print(format_status(p, out, status[p.name]))
         return 0
     if a.save_records:
         from ..panels import condition_dirs
