@@ -217,6 +217,14 @@ class ModelConfig(NeuronConfig):
         ge=0,
         description="the model stops learning after this many interactions (Fig 2E; None: never)",
     )
+    sleep_replay: int = Field(
+        0,
+        ge=0,
+        description="after each real game, before its dreams: this many more passes of the "
+        "model's own learning rule (SPEC §4, its Adam state) over the game's real transitions, "
+        "the model reset before each (a sleep replay: more model updates per real step; "
+        "issue 25); its state after the game is kept for what follows; 0: none",
+    )
     zero_diag: bool = Field(
         True,
         description="the recurrent W^M has no self-connections (zero diagonal at init and in "

@@ -116,7 +116,7 @@ def _game(
     ph = system.cfg.phases
     agent, model = system.agent, system.model
     assert carry.inputs is not None and carry.states is not None
-    xs, acts, n_agent = carry.inputs
+    xs, acts, n_agent = carry.inputs.xi, carry.inputs.action, carry.inputs.steps
     states, _ = carry.states
     K = system.spec.n_actions
     starts = list(range(0, int(n_agent.min()), every))

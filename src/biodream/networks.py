@@ -455,6 +455,13 @@ class WorldModel(SpikingModule):
         *base, self._Ws_hat_next = snap
         super().restore(tuple(base))
 
+    def restore_after_learning(self, snap: tuple, r_star: torch.Tensor) -> None:
+        """:meth:`restore` the dynamic state (and r*) of a :meth:`snapshot` taken before W
+        learned (a sleep replay): the W ŝ made from the old W is not reused."""
+        self.restore(snap)
+        self._Ws_hat_next = None
+        self.r_star = r_star
+
 
 STATE_TENSORS = {
     "agent": ("W", "W_in", "R_pi"),

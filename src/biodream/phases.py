@@ -50,6 +50,12 @@ class GameInputs(NamedTuple):
     """(S, B) the actions applied."""
     steps: np.ndarray
     """(B,) the game's agent steps."""
+    r: torch.Tensor
+    """(S, B) the reward of each step (0 where the episode had ended)."""
+    live: torch.Tensor
+    """(S, B) bool: the episode was running before the step."""
+    game: int
+    """The game these are the inputs of (the key of its replays' random streams)."""
 
 
 class Carry(NamedTuple):
@@ -170,22 +176,26 @@ class _Kept:
         self.a: list[torch.Tensor] = []
         self.clones: list[list] = []
         self.r: list[torch.Tensor] = []
+        self.live: list[torch.Tensor] = []
 
     def before(self, worlds: list[World], k: int) -> None:
         if self.states and k >= 0:
             self.clones.append([w.clone_state() for w in worlds])
 
     def after(self, xi: torch.Tensor, tr: Transition) -> None:
-        if self.states:
-            self.r.append(tr.r)
         if self.inputs:
             self.xi.append(xi)
             self.a.append(tr.action)
+            self.r.append(tr.r)
+            self.live.append(tr.live)
 
-    def carry(self, F, xi: torch.Tensor, steps: np.ndarray) -> Carry:
+    def carry(self, F, xi: torch.Tensor, steps: np.ndarray, game: int) -> Carry:
         inputs = None
         if self.inputs:
-            inputs = GameInputs(torch.stack([*self.xi, xi]), torch.stack(self.a), steps.copy())
+            inputs = GameInputs(
+                torch.stack([*self.xi, xi]), torch.stack(self.a), steps.copy(),
+                torch.stack(self.r), torch.stack(self.live), game,
+            )  # fmt: skip
         states = (self.clones, torch.stack(self.r)) if self.states else None
         return Carry(F, inputs, states)
 
@@ -213,7 +223,7 @@ def awake(
     xi, stats = _play(system, game, ev, planner, kept, rec)
     result = stats.result()
     F = ev.traces() if ev is not None and inherit else None
-    result.carry = kept.carry(F, xi, result.steps)
+    result.carry = kept.carry(F, xi, result.steps, game)
     sources = [e for e in (ev if learn_awake else None, planner.ev) if e is not None]
     if sources:
         system.agent.update(*_sum_evidence(sources))

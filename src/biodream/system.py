@@ -23,6 +23,7 @@ from .worlds.base import World, WorldSpec, step_all
 
 # Stream purposes: every random draw is keyed (seed, realization, game, purpose, k).
 INIT, WORLD, AWAKE, DREAM, PLAN, BRANCH = 0, 1, 2, 3, 4, 5
+SLEEP_REPLAY = 7  # 6: biodream.counterfactual's rollouts
 ACTION, AGENT_SPIKES, MODEL_SPIKES, XI0 = 0, 1, 2, 3
 SHARED = 2**32 - 1
 """The realization index of draws shared by all realizations (``inputs.shared_W_in``)."""

@@ -11,14 +11,15 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from ..hooks import Variants
-from . import baseline, branch, critic, dream_adam, emulator, gate, replay, stop
+from . import baseline, branch, critic, dream_adam, emulator, gate, replay, sleep_replay, stop
 
 if TYPE_CHECKING:
     from ..phases import System
 
-MODULES = (replay, critic, dream_adam, gate, baseline, stop, branch, emulator)
+MODULES = (replay, critic, dream_adam, gate, baseline, stop, branch, emulator, sleep_replay)
 """The variants, in the order their hooks run (an awake game's extra updates: replay, then
-the critic, then the gate's note of the game)."""
+the critic, then the gate's note of the game; the model's sleep replay last, after the gate
+has read the game's own model error)."""
 
 
 def build(system: System) -> Variants:

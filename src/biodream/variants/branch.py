@@ -58,7 +58,7 @@ def branch_start(system: System, game: int, k: int, carry: Carry) -> BranchStart
     agent, model = system.agent, system.model
     if carry.inputs is None:
         raise RuntimeError("branch: the game's inputs were not kept (phases.dream_branch = 0?)")
-    xs, acts, n_agent = carry.inputs
+    xs, acts, n_agent = carry.inputs.xi, carry.inputs.action, carry.inputs.steps
     rows = torch.arange(system.B, device=system.device)
     u = system.streams.uniform((), game, BRANCH, k, XI0)
     j = np.minimum((u * n_agent).astype(np.int64), np.maximum(n_agent - 1, 0).astype(np.int64))
