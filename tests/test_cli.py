@@ -435,6 +435,8 @@ def test_speed_benchmarks_smoke(tmp_path):
     assert "games    0-  24:" in out and "s/game" in out
     assert "B =   1:" in script("batch_sizes.py", "--batches", "1", "--games", "1")
     assert "pong-pixels:" in script("world_step.py", "--steps", "5")
+    out = script("branch_warmup.py", "--games", "1", "--rounds", "1", "--realizations", "1")
+    assert "one pass per game:" in out and "ratio:" in out
     d = tmp_path / "run"
     assert biodream("train", *TINY, "--games", "2", "--out", str(d)).returncode == 0
     assert "columns with m = v = 0" in script("dormant_adam.py", str(d))

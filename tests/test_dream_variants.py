@@ -312,6 +312,62 @@ def test_branched_dreams_learn_and_each_realization_is_its_own(tmp_path):
             assert float(x[k]) == pytest.approx(float(y[k]), rel=1e-10), k
 
 
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_the_models_warmup_read_once_per_game_is_the_warmup_of_each_branch(
+    tmp_path, monkeypatch, dtype
+):
+    """Branched dreams read the model's replay of the game from one pass
+    (``branch.model_warmup``): bit for bit the run that steps it again in every branch
+    (metrics and weights), in float32 (the runs' dtype) and float64, with W ŝ dense or by
+    its sparse recursion, and with the ceiling's emulator source."""
+    from biodream.variants import branch as branch_mod
+
+    sets = ["phases.n_dreams=0", "phases.dream_branch=3", "phases.T_branch=5"]
+    cases = (
+        ("model", []),
+        ("sparse", ["model.rec_kernel=sparse"]),  # W ŝ by its recursion, as at N >= 256
+        ("emulator", ["phases.branch_reward=emulator"]),
+    )
+    for name, extra in cases:
+        runs = {}
+        for cached in (True, False):
+            monkeypatch.setattr(branch_mod, "WARMUP_CACHE", cached)
+            cfg = resolve("authors", BASE + sets + extra, world="pong-ram", realizations=3,
+                          games=3, dtype=dtype)  # fmt: skip
+            runs[cached] = Path(train(cfg, tmp_path / f"{name}-{dtype}-{cached}", progress=False))
+        a, b = runs[True], runs[False]
+        assert (a / "metrics.csv").read_bytes() == (b / "metrics.csv").read_bytes(), name
+        wa, wb = (load_file(str(d / "weights.safetensors")) for d in (a, b))
+        assert all(torch.equal(wa[k], wb[k]) for k in wa), name
+    assert any(float(r["dream_return"]) != 0 for r in metrics(a))  # the dreams credited r
+
+
+def test_the_models_warmup_is_made_again_for_other_inputs_or_weights():
+    """``model_warmup`` serves a game's branches from one pass, and is made again for
+    another game's inputs or after the model's weights change."""
+    from biodream.variants.branch import model_warmup
+
+    cfg = resolve("authors", [*BASE, "phases.dream_branch=1"], world="pong-ram",
+                  realizations=2, games=2)  # fmt: skip
+    system, hooks = build_run(cfg)
+    res, _ = training.play_game(system, hooks, 0)
+    inputs = res.carry.inputs
+    first = model_warmup(system, inputs)
+    assert model_warmup(system, inputs) is first
+    S = inputs.action.shape[0]
+    assert first.v.shape == (S + 1, 2, cfg.model.N)
+    system.model.reset()
+    for t in range(3):  # row c: the state after the first c steps
+        system.model.predict(inputs.action[t], system.xi_in(inputs.xi[t]))
+    assert torch.equal(system.model.state.v, first.v[3])
+    again = model_warmup(system, inputs._replace(game=1))  # another game's inputs
+    assert again is not first and torch.equal(again.v, first.v)
+    with torch.no_grad():
+        system.model.W.mul_(0.5)  # other weights: other states
+    other = model_warmup(system, inputs._replace(game=1))
+    assert other is not again and not torch.equal(other.v, again.v)
+
+
 # --------------------------------------------------------------------------- resume
 
 

@@ -211,6 +211,17 @@ class SpikingModule:
             return self.window_count.mean(-1) / self.c.substeps
         return self.state.s.mean(-1)
 
+    def dynamics_key(self) -> tuple[int, ...]:
+        """Changes whenever the weights that move the state (W, W_in) do: a state computed
+        under one key is the state the module would compute again under it."""
+        return (*self._w_key(), self.W_in.data_ptr(), self.W_in._version)
+
+    def set_state(self, state: LIFState) -> None:
+        """Take ``state`` as the module's, one it computed under today's weights (its
+        ``Ws_hat`` is W ŝ of the current W, so the sparse recursion may go on from it)."""
+        self.state = state
+        self._Ws_hat_key = self._w_key()
+
     def snapshot(self) -> tuple:
         """The dynamic state, to :meth:`restore` after an imagined excursion (planning)."""
         return self.state, self._Ws_hat_key
@@ -454,6 +465,10 @@ class WorldModel(SpikingModule):
     def restore(self, snap: tuple) -> None:
         *base, self._Ws_hat_next = snap
         super().restore(tuple(base))
+
+    def set_state(self, state: LIFState) -> None:
+        super().set_state(state)
+        self._Ws_hat_next = None
 
     def restore_after_learning(self, snap: tuple, r_star: torch.Tensor) -> None:
         """:meth:`restore` the dynamic state (and r*) of a :meth:`snapshot` taken before W

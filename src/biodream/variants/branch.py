@@ -7,14 +7,20 @@ reward is the model's unless a variant's ``source`` hook says otherwise (the cei
 
 from __future__ import annotations
 
+import weakref
 from typing import NamedTuple
 
 import numpy as np
 import torch
 
 from ..hooks import Variant, Variants
-from ..phases import ACTION, BRANCH, XI0, Carry, System, Uniforms, _u, imagine
+from ..neurons import LIFState
+from ..phases import ACTION, BRANCH, XI0, Carry, GameInputs, System, Uniforms, _u, imagine
 from ..recording import NullRecorder
+
+WARMUP_CACHE = True
+"""Read the model's warm-up from :func:`model_warmup` (False: step it in every branch, as
+before; the tests compare the two)."""
 
 
 def shifted(u: torch.Tensor | None, shift: torch.Tensor) -> torch.Tensor | None:
@@ -47,13 +53,42 @@ class BranchStart(NamedTuple):
     """The dream's uniforms; ``u.t0`` = max L, the steps of the warm-up."""
 
 
+_WARM: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""Per world model, its :func:`model_warmup` of the last game asked for: (inputs, the
+model's :meth:`~biodream.networks.SpikingModule.dynamics_key`, states)."""
+
+
+def model_warmup(system: System, inputs: GameInputs) -> LIFState:
+    """The model's states along a game's real inputs, reset at the start and not learning:
+    field f (S+1, B, N), row c the state after its first c steps (a_t, ξ_t). The model's
+    weights do not change between a game's branched dreams (the model learns awake only),
+    so one pass serves every branch of the game: a branch starting after L_b real steps
+    takes row L_b of realization b, the state its own warm-up would reach (each row of a
+    batch step is that realization's alone; ``tests/test_dream_variants.py``). Kept until
+    another game's inputs or other weights ask for it."""
+    model = system.model
+    key = model.dynamics_key()
+    hit = _WARM.get(model)
+    if hit is not None and hit[0] is inputs and hit[1] == key:
+        return hit[2]
+    model.reset()
+    states = [model.state]
+    for t in range(inputs.action.shape[0]):
+        model.predict(inputs.action[t], system.xi_in(inputs.xi[t]))
+        states.append(model.state)
+    warm = LIFState(*(torch.stack(f) for f in zip(*states, strict=True)))
+    _WARM[model] = (inputs, key, warm)
+    return warm
+
+
 def branch_start(system: System, game: int, k: int, carry: Carry) -> BranchStart:
     """The start of branched dream k after game ``game``: per realization, a start j ~
     U{0..n-1} over the game's n agent steps (keyed stream); both networks (reset) replay the
     game's real inputs (``carry.inputs``) before it without learning: the model steps on
     (a_t, ξ_t) for the T_startup + j real steps, the agent on ξ_t for its j steps.
     Realizations start their replay late by the difference of lengths, so that all branch
-    points align."""
+    points align. With deterministic model spikes the model's replay is read from
+    :func:`model_warmup` (the same states, computed once per game)."""
     ph = system.cfg.phases
     agent, model = system.agent, system.model
     if carry.inputs is None:
@@ -71,6 +106,7 @@ def branch_start(system: System, game: int, k: int, carry: Carry) -> BranchStart
     u_act = system.tensor(
         system.streams.uniform((ph.T_branch,), game, BRANCH, k, ACTION)
     ).T.contiguous()
+    warm = model_warmup(system, carry.inputs) if u_ms is None and WARMUP_CACHE else None
     agent.reset()
     model.reset()
     for i in range(n):
@@ -80,9 +116,12 @@ def branch_start(system: System, game: int, k: int, carry: Carry) -> BranchStart
         old = agent.state
         agent.step(xi_in, _u(u_as, i))
         _masked(agent, old, t >= ph.T_startup)  # the agent did not step in the start-up
-        old = model.state
-        model.predict(acts[idx, rows], xi_in, _u(u_ms, i))
-        _masked(model, old, t >= 0)
+        if warm is None:
+            old = model.state
+            model.predict(acts[idx, rows], xi_in, _u(u_ms, i))
+            _masked(model, old, t >= 0)
+    if warm is not None and n > 0:
+        model.set_state(LIFState(*(f[L, rows] for f in warm)))
     return BranchStart(xs[L, rows], j, L, Uniforms(u_act, u_as, u_ms, n))
 
 
