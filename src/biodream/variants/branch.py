@@ -88,7 +88,8 @@ def branch_start(system: System, game: int, k: int, carry: Carry) -> BranchStart
     (a_t, ξ_t) for the T_startup + j real steps, the agent on ξ_t for its j steps.
     Realizations start their replay late by the difference of lengths, so that all branch
     points align. With deterministic model spikes the model's replay is read from
-    :func:`model_warmup` (the same states, computed once per game)."""
+    :func:`model_warmup` (the same states, computed once per game), and the steps where
+    every agent idles are skipped but the first (which only sets the agent's W ŝ path)."""
     ph = system.cfg.phases
     agent, model = system.agent, system.model
     if carry.inputs is None:
@@ -110,6 +111,8 @@ def branch_start(system: System, game: int, k: int, carry: Carry) -> BranchStart
     agent.reset()
     model.reset()
     for i in range(n):
+        if warm is not None and 0 < i < ph.T_startup:
+            continue  # every agent idles (t <= i < T_startup) and the model is read: no-op
         t = i - shift  # each realization's own real step
         idx = t.clamp(min=0)
         xi_in = system.xi_in(xs[idx, rows])
