@@ -437,6 +437,14 @@ def test_speed_benchmarks_smoke(tmp_path):
     assert "pong-pixels:" in script("world_step.py", "--steps", "5")
     out = script("branch_warmup.py", "--games", "1", "--rounds", "1", "--realizations", "1")
     assert "one pass per game:" in out and "ratio:" in out
+    from biodream.worlds.encoder_training import EncoderRecipe, train_encoder
+
+    enc = tmp_path / "enc"
+    train_encoder(EncoderRecipe(frames=64, epochs=1, seed=0, hidden=(8,), code=4, arch="paper"),
+                  enc, progress=False)  # fmt: skip
+    out = script("pixel_worlds.py", "--rounds", "1", "--B", "1", "--games", "1", "--steps", "5",
+                 "--encoder", str(enc), "--encoder-arch", "paper")  # fmt: skip
+    assert "Boxing / Pong game" in out and "floor" in out
     d = tmp_path / "run"
     assert biodream("train", *TINY, "--games", "2", "--out", str(d)).returncode == 0
     assert "columns with m = v = 0" in script("dormant_adam.py", str(d))
