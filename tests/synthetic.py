@@ -8,6 +8,7 @@ from pathlib import Path
 from types import ModuleType
 
 import numpy as np
+import pytest
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
 
@@ -55,3 +56,22 @@ def write_done(run_dir: Path, cfg, rewards: np.ndarray) -> None:
     )
     save_file(none, str(run_dir / "weights.safetensors"))
     (run_dir / "DONE").write_text("")
+
+
+def stopped_and_resumed(cfg, out: Path, monkeypatch, at: int = 2) -> Path:
+    """Train ``cfg`` into ``out``, stopped by an error as game ``at`` starts (after the
+    checkpoint before it), then resumed from that checkpoint: the run's directory."""
+    from biodream import training
+
+    real = training.play_game
+
+    def stop(sys, hooks, game, run=None):
+        if game == at:
+            raise RuntimeError("stopped")
+        return real(sys, hooks, game, run)
+
+    monkeypatch.setattr(training, "play_game", stop)
+    with pytest.raises(RuntimeError, match="stopped"):
+        training.train(cfg, out, progress=False)
+    monkeypatch.setattr(training, "play_game", real)
+    return Path(training.train(cfg, out, progress=False, resume=True))

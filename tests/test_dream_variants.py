@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
+from synthetic import stopped_and_resumed
 
 from biodream import diagnose, training, variants
 from biodream.config import ConfigError, resolve
@@ -388,18 +389,7 @@ def test_resume_is_exact_with_the_variants_on(tmp_path, monkeypatch):
         checkpoint_every=2,
     )  # fmt: skip
     straight = Path(train(cfg, tmp_path / "s", progress=False))
-    real = training.play_game
-
-    def stop_at_2(sys, hooks, game, run=None):
-        if game == 2:
-            raise RuntimeError("stopped")
-        return real(sys, hooks, game, run)
-
-    monkeypatch.setattr(training, "play_game", stop_at_2)
-    with pytest.raises(RuntimeError, match="stopped"):
-        train(cfg, tmp_path / "r", progress=False)
-    monkeypatch.setattr(training, "play_game", real)
-    resumed = Path(train(cfg, tmp_path / "r", progress=False, resume=True))
+    resumed = stopped_and_resumed(cfg, tmp_path / "r", monkeypatch)
     assert (straight / "metrics.csv").read_bytes() == (resumed / "metrics.csv").read_bytes()
     wa, wb = (load_file(str(d / "weights.safetensors")) for d in (straight, resumed))
     assert all(torch.equal(wa[k], wb[k]) for k in wa)

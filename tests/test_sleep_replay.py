@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
+from synthetic import stopped_and_resumed
 
 from biodream import stats, training
 from biodream.config import ConfigError, resolve
@@ -109,18 +110,7 @@ def test_a_run_with_sleep_replay_and_dreams_trains_and_resumes(tmp_path, monkeyp
     assert not np.array_equal(ea[:, 1:], eb[:, 1:])
     wa, wb = (load_file(str(d / "weights.safetensors")) for d in (a, b))
     assert not torch.equal(wa["model.W"], wb["model.W"])
-    real = training.play_game
-
-    def stop_at_2(sys, hooks, game, run=None):
-        if game == 2:
-            raise RuntimeError("stopped")
-        return real(sys, hooks, game, run)
-
-    monkeypatch.setattr(training, "play_game", stop_at_2)
-    with pytest.raises(RuntimeError, match="stopped"):
-        train(cfg, tmp_path / "c", progress=False)
-    monkeypatch.setattr(training, "play_game", real)
-    c = train(cfg, tmp_path / "c", progress=False, resume=True)
+    c = stopped_and_resumed(cfg, tmp_path / "c", monkeypatch)
     assert (b / "metrics.csv").read_bytes() == (c / "metrics.csv").read_bytes()
 
 
