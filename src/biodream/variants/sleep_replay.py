@@ -5,8 +5,9 @@ updates per real step from a replay of the game's transitions during sleep").
 Each pass resets the model and steps it on the game's inputs (c_a onehot(a_t), ξ_in,t) as
 the awake game did, with the targets Δξ*_t = ξ_t+1 - ξ_t and r*_t = r_trace r*_t-1 + r_t
 and one Adam step of SPEC §4 per step where the episode ran (and, with
-``model.freeze_after``, while the model still learns). One pass from the weights the game
-started with, on its own spike draws, is the game's own learning again (tested). The
+``model.freeze_after``, while the model still learns). With deterministic spikes, one pass
+from the weights the game started with is the game's own learning again (tested); stochastic
+spikes draw on the replay's own stream. The
 agent is not touched; the networks' dynamic state after the game is put back, so what
 follows (dreams, the next game) differs only by the model's weights and Adam state."""
 
