@@ -10,6 +10,18 @@ from types import ModuleType
 import numpy as np
 import pytest
 
+SMALL_PONG = [
+    "agent.start_learn=0",
+    "model.N=40",
+    "agent.N=40",
+    "phases.T=60",
+    "phases.T_startup=5",
+    "phases.T_dream=12",
+    "phases.T_warmup=4",
+]
+"""A small Pong-from-RAM run (N = 40, 60-step games) for the phases' and variants' tests;
+at T = 60 the opponent scores once in game 0, so r̂ is not 0 in the dreams (test_oracle)."""
+
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
 
 

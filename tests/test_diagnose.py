@@ -9,20 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import biodream, one_line
+from synthetic import SMALL_PONG
 
 from biodream.config import resolve
 from biodream.diagnose import cos_boot
 from biodream.training import train
 
-SMALL = [
-    "agent.start_learn=0",
-    "model.N=40",
-    "agent.N=40",
-    "phases.T=60",
-    "phases.T_startup=5",
-    "phases.T_dream=12",
-    "phases.T_warmup=4",
-]
+SMALL = SMALL_PONG
 
 
 def rows(path: Path) -> list[dict]:

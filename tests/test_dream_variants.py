@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
-from synthetic import stopped_and_resumed
+from synthetic import SMALL_PONG, stopped_and_resumed
 
 from biodream import diagnose, training, variants
 from biodream.config import ConfigError, resolve
@@ -26,16 +26,7 @@ from biodream.variants.branch import shifted
 from biodream.variants.gate import GATE_GAMES
 from biodream.worlds.base import IN_PLAY
 
-BASE = [
-    "agent.start_learn=0",
-    "model.N=40",
-    "agent.N=40",
-    "phases.T=60",
-    "phases.T_startup=5",
-    "phases.T_dream=12",
-    "phases.T_warmup=4",
-]
-"""T = 60: the opponent scores once in game 0, so r̂ is not 0 in the dreams (test_oracle)."""
+BASE = SMALL_PONG
 
 
 def run(tmp_path: Path, name: str, sets=(), games=2, B=2, offset=0, record=(0, 1)):

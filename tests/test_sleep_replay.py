@@ -7,22 +7,14 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
-from synthetic import stopped_and_resumed
+from synthetic import SMALL_PONG, stopped_and_resumed
 
 from biodream import stats, training
 from biodream.config import ConfigError, resolve
 from biodream.training import build_run, train
 from biodream.variants.sleep_replay import replay_model
 
-BASE = [
-    "agent.start_learn=0",
-    "model.N=40",
-    "agent.N=40",
-    "phases.T=60",
-    "phases.T_startup=5",
-    "phases.T_dream=12",
-    "phases.T_warmup=4",
-]
+BASE = SMALL_PONG
 WEIGHTS = ("W", "W_in", "R_xi", "R_r")
 
 
