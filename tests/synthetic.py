@@ -70,6 +70,18 @@ def write_done(run_dir: Path, cfg, rewards: np.ndarray) -> None:
     (run_dir / "DONE").write_text("")
 
 
+def assert_same_run(a: Path, b: Path, what: str = "") -> None:
+    """Two run directories hold the same run: ``metrics.csv`` byte for byte and the same
+    tensors under the same names in ``weights.safetensors``."""
+    import torch
+    from safetensors.torch import load_file
+
+    assert (a / "metrics.csv").read_bytes() == (b / "metrics.csv").read_bytes(), what
+    wa, wb = (load_file(str(d / "weights.safetensors")) for d in (a, b))
+    assert set(wa) == set(wb), what
+    assert all(torch.equal(wa[k], wb[k]) for k in wa), what
+
+
 def stopped_and_resumed(cfg, out: Path, monkeypatch, at: int = 2) -> Path:
     """Train ``cfg`` into ``out``, stopped by an error as game ``at`` starts (after the
     checkpoint before it), then resumed from that checkpoint: the run's directory."""

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
-from synthetic import stopped_and_resumed
+from synthetic import assert_same_run, stopped_and_resumed
 
 from biodream import ceiling
 from biodream.config import resolve
@@ -243,11 +243,9 @@ def test_ceiling_dreams_learn_and_resume_exactly(tmp_path, monkeypatch):
     )  # fmt: skip
     straight = Path(train(cfg, tmp_path / "s", progress=False))
     resumed = stopped_and_resumed(cfg, tmp_path / "r", monkeypatch)
-    assert (straight / "metrics.csv").read_bytes() == (resumed / "metrics.csv").read_bytes()
-    wa, wb = (load_file(str(d / "weights.safetensors")) for d in (straight, resumed))
-    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    assert_same_run(straight, resumed)
     model_cfg = cfg.model_copy(update={"phases": cfg.phases.model_copy(
         update={"branch_dynamics": "model"})})  # fmt: skip
     m = Path(train(model_cfg, tmp_path / "m", progress=False))
-    wm = load_file(str(m / "weights.safetensors"))
+    wm, wa = (load_file(str(d / "weights.safetensors")) for d in (m, straight))
     assert not torch.equal(wm["agent.W"], wa["agent.W"])

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
-from synthetic import SMALL_PONG, stopped_and_resumed
+from synthetic import SMALL_PONG, assert_same_run, stopped_and_resumed
 
 from biodream import diagnose, training, variants
 from biodream.config import ConfigError, resolve
@@ -146,9 +146,7 @@ def test_dream_adam_is_a_second_adam_state(default, tmp_path):
 def test_dream_adam_without_dreams_changes_nothing(tmp_path):
     a, _ = run(tmp_path, "a", ["phases.n_dreams=0"], record=())
     b, _ = run(tmp_path, "b", ["phases.n_dreams=0", "agent.dream_adam=true"], record=())
-    assert (a / "metrics.csv").read_bytes() == (b / "metrics.csv").read_bytes()
-    wa, wb = load_file(str(a / "weights.safetensors")), load_file(str(b / "weights.safetensors"))
-    assert set(wa) == set(wb) and all(torch.equal(wa[k], wb[k]) for k in wa)
+    assert_same_run(a, b)
 
 
 # --------------------------------------------------------------------------- 3. stop, gate
@@ -328,9 +326,7 @@ def test_the_models_warmup_read_once_per_game_is_the_warmup_of_each_branch(
                           games=3, dtype=dtype)  # fmt: skip
             runs[cached] = Path(train(cfg, tmp_path / f"{name}-{dtype}-{cached}", progress=False))
         a, b = runs[True], runs[False]
-        assert (a / "metrics.csv").read_bytes() == (b / "metrics.csv").read_bytes(), name
-        wa, wb = (load_file(str(d / "weights.safetensors")) for d in (a, b))
-        assert all(torch.equal(wa[k], wb[k]) for k in wa), name
+        assert_same_run(a, b, name)
     assert any(float(r["dream_return"]) != 0 for r in metrics(a))  # the dreams credited r
 
 
@@ -381,9 +377,7 @@ def test_resume_is_exact_with_the_variants_on(tmp_path, monkeypatch):
     )  # fmt: skip
     straight = Path(train(cfg, tmp_path / "s", progress=False))
     resumed = stopped_and_resumed(cfg, tmp_path / "r", monkeypatch)
-    assert (straight / "metrics.csv").read_bytes() == (resumed / "metrics.csv").read_bytes()
-    wa, wb = (load_file(str(d / "weights.safetensors")) for d in (straight, resumed))
-    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    assert_same_run(straight, resumed)
     # the state went through the checkpoint (train refuses a checkpoint that lacks it)
     t = load_file(str(resumed / "checkpoint" / "state.safetensors"))
     assert {"dream.baseline", "dream.baseline_var", "dream.gate_errors"} <= set(t)
