@@ -38,8 +38,8 @@ run: $(STAMP)    ## the main job: Pong from RAM with dreaming, 4 x 500 games (a 
 	  $(BIN)/biodream train $(MAIN_RUN) --out runs/main; \
 	fi
 
-test: $(STAMP)   ## the test suite
-	$(BIN)/python -m pytest
+test: $(STAMP)   ## the test suite, one worker per core (pytest-xdist), a file's tests together
+	$(BIN)/python -m pytest -n auto --dist loadfile
 
 lint: $(STAMP)   ## ruff (check, format) and mypy (settings in pyproject.toml)
 	$(BIN)/ruff check .

@@ -243,6 +243,43 @@ def test_split_runs_merge_in_the_loader(tmp_path):
         stats.load_metrics(tmp_path)
 
 
+def test_the_loader_reads_a_plain_table_in_one_go_as_row_by_row(tmp_path, monkeypatch):
+    """metrics.csv with empty cells (NaN) and CRLF line ends: numpy's one-go parse gives what
+    the row-by-row reader gives; damage is still named by line, and a last row cut short
+    by a kill is left out."""
+    head = "realization,seed,game,interactions,reward,dream_return"
+    rows = ["0,7,0,100,-1.0,", "0,7,1,200,0.5,0.25", "1,8,0,100,,", "1,8,1,200,-2.0,1e-3"]
+    (tmp_path / "metrics.csv").write_text("\r\n".join([head, *rows]) + "\r\n")
+    fast = stats.load_metrics(tmp_path)
+    slow_calls = []
+    real_slow = stats._rows_one_by_one
+
+    def no_numpy(*a, **k):
+        raise ValueError("forced: read row by row")
+
+    monkeypatch.setattr(stats.np, "loadtxt", no_numpy)
+    monkeypatch.setattr(stats, "_rows_one_by_one", lambda *a: slow_calls.append(1) or real_slow(*a))
+    slow = stats.load_metrics(tmp_path)
+    monkeypatch.undo()
+    assert slow_calls and list(fast.columns) == list(slow.columns)
+    for k in fast.columns:
+        np.testing.assert_array_equal(fast.columns[k], slow.columns[k])
+    assert np.isnan(fast.columns["dream_return"][0, 0]) and np.isnan(fast.reward[1, 0])
+    assert fast.columns["dream_return"][1, 1] == 1e-3
+    m = tmp_path / "metrics.csv"
+    for body, match in (
+        ([rows[0], "0,7,1,2x0,0.5,", rows[2]], "line 3: '2x0' is not a number"),
+        ([rows[0], "0,7,1,200", rows[2]], "line 3: not one cell per column"),
+        ([rows[0], "0,7,1.5,200,0.5,", rows[2]], "line 3: realization and game must be"),
+        ([rows[0], rows[1], rows[0]], "realization 0 game 0 appears twice"),
+    ):
+        m.write_text("\n".join([head, *body]) + "\n")
+        with pytest.raises(stats.StatsError, match=match):
+            stats.load_metrics(tmp_path)
+    m.write_text("\n".join([head, *rows, "1,8,2,3"]))  # the last row cut short
+    assert stats.load_metrics(tmp_path).n_games == 2
+
+
 def test_unfinished_realizations_are_cut_to_common_games(tmp_path):
     write_metrics(tmp_path / "part0" / "metrics.csv", np.ones((1, 10)))
     write_metrics(tmp_path / "part1" / "metrics.csv", np.ones((1, 7)), offset=1)

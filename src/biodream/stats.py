@@ -110,37 +110,77 @@ def _float(text: str | None, where: str) -> float:
         raise StatsError(f"{where}: {text[:20]!r} is not a number; damaged file") from None
 
 
-def _read_rows(path: Path, rows: dict, names: list[str]) -> None:
-    """Add the rows of one metrics.csv to ``rows`` ((realization, game) → values)."""
+def _nan_for_empty(body: str) -> str:
+    """A CSV body with each empty cell written ``nan`` (an empty cell is NaN, :func:`_float`)."""
+    t = ("\n" + body).replace(",,", ",nan,").replace(",,", ",nan,")  # the 2nd: runs of them
+    t = t.replace("\n,", "\nnan,").replace(",\n", ",nan\n")
+    return t[1:] + ("nan" if t.endswith(",") else "")
+
+
+def _table(path: Path) -> tuple[list[str], np.ndarray]:
+    """The column names and the values (n, k) of one metrics.csv, its rows in file order.
+
+    A plain numeric table (every row complete, every cell a number or empty) is parsed in
+    one go by numpy; anything else (a damaged cell, a row cut short, quotes) is read row by
+    row (:func:`_rows_one_by_one`), which says where the damage is."""
     try:
         text = read_text(path, None)
     except RunError as err:
         raise StatsError(str(err)) from None
+    head, _, body = text.replace("\r\n", "\n").partition("\n")
+    names = next(csv.reader([head]), [])
+    missing = {"realization", "game", "interactions", "reward"} - set(names)
+    if missing:
+        raise StatsError(f"{path}: missing columns {', '.join(sorted(missing))}")
+    if not body.strip():
+        return names, np.zeros((0, len(names)))
+    if '"' not in body and len(set(names)) == len(names):
+        try:
+            values = np.loadtxt(io.StringIO(_nan_for_empty(body)), delimiter=",",
+                                dtype=np.float64, ndmin=2, comments=None)  # fmt: skip
+        except ValueError:
+            pass  # not plain: read it row by row
+        else:
+            if values.shape[1] == len(names):
+                return names, values
+    return names, _rows_one_by_one(path, text, names)
+
+
+def _rows_one_by_one(path: Path, text: str, names: list[str]) -> np.ndarray:
+    """:func:`_table` for a text that is not a plain numeric table: its rows (n, k), or the
+    row and cell that are damaged. A last row cut short by a kill is left out (the run
+    rewrites it on resume)."""
     with io.StringIO(text, newline="") as f:
-        reader = csv.DictReader(f)
-        missing = {"realization", "game", "interactions", "reward"} - set(reader.fieldnames or [])
-        if missing:
-            raise StatsError(f"{path}: missing columns {', '.join(sorted(missing))}")
-        for name in reader.fieldnames or []:
-            if name not in names:
-                names.append(name)
-        table = list(reader)
-        for i, row in enumerate(table):
-            where = f"{path} line {i + 2}"
-            if None in row.values() and i == len(table) - 1:
-                break  # a last row cut short by a kill (the run rewrites it on resume)
-            if None in row or None in row.values():
-                raise StatsError(f"{where}: not one cell per column; damaged file")
-            vals = {k: _float(v, where) for k, v in row.items()}
-            key = (vals["realization"], vals["game"])
-            if not all(math.isfinite(x) and x == int(x) for x in key):
-                raise StatsError(f"{where}: realization and game must be integers")
-            key = (int(key[0]), int(key[1]))
-            if key in rows:
+        table = list(csv.DictReader(f))
+    out = []
+    for i, row in enumerate(table):
+        where = f"{path} line {i + 2}"
+        if None in row.values() and i == len(table) - 1:
+            break  # a last row cut short by a kill (the run rewrites it on resume)
+        if None in row or None in row.values():
+            raise StatsError(f"{where}: not one cell per column; damaged file")
+        out.append([_float(row[k], where) for k in names])
+    return np.array(out, dtype=np.float64).reshape(len(out), len(names))
+
+
+def _add_rows(path: Path, names: list[str], values: np.ndarray, seen: set) -> list:
+    """The (realization, game) keys of one file's rows, checked: integers, and none that an
+    earlier row (of this file or of the parts before it, ``seen``) already has."""
+    r, g = values[:, names.index("realization")], values[:, names.index("game")]
+    bad = ~(np.isfinite(r) & np.isfinite(g) & (r == np.trunc(r)) & (g == np.trunc(g)))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise StatsError(f"{path} line {i + 2}: realization and game must be integers")
+    keys = list(zip(r.astype(np.int64).tolist(), g.astype(np.int64).tolist(), strict=True))
+    if len(set(keys)) != len(keys) or not seen.isdisjoint(keys):
+        for key in keys:
+            if key in seen:
                 raise StatsError(
                     f"{path}: realization {key[0]} game {key[1]} appears twice (two parts overlap?)"
                 )
-            rows[key] = vals
+            seen.add(key)
+    seen.update(keys)
+    return keys
 
 
 def load_metrics(run_dir: Path) -> RunMetrics:
@@ -149,25 +189,34 @@ def load_metrics(run_dir: Path) -> RunMetrics:
     files = [p / "metrics.csv" for p in run_parts(run_dir) if (p / "metrics.csv").exists()]
     if not files:
         raise StatsError(f"{run_dir}: no metrics.csv (nor part*/metrics.csv) found")
-    rows: dict[tuple[int, int], dict[str, float]] = {}
     names: list[str] = []
+    tables, keys, seen = [], [], set()  # type: ignore[var-annotated]
     for path in files:
         try:
-            _read_rows(path, rows, names)
+            cols, values = _table(path)
         except (UnicodeDecodeError, csv.Error, IsADirectoryError) as err:
             raise StatsError(f"{path}: not a text CSV ({err})") from None
-    if not rows:
+        names += [c for c in cols if c not in names]
+        tables.append((cols, values))
+        keys += _add_rows(path, cols, values, seen)
+    if not keys:
         raise StatsError(f"{run_dir}: metrics.csv holds no game yet")
-    reals = sorted({r for r, _ in rows})
-    games_of = {r: {g for rr, g in rows if rr == r} for r in reals}
+    reals = sorted({r for r, _ in keys})
+    games_of: dict[int, set[int]] = {r: set() for r in reals}
+    for r, g in keys:
+        games_of[r].add(g)
     common = sorted(set.intersection(*games_of.values()))
     if not common:
         raise StatsError(f"{run_dir}: the realizations share no game")
-    columns = {
-        name: np.array([[rows[(r, g)].get(name, math.nan) for g in common] for r in reals])
-        for name in names
-        if name not in ("realization", "game")
-    }
+    row = {key: i for i, key in enumerate(keys)}
+    at = np.array([[row[(r, g)] for g in common] for r in reals], dtype=np.int64)
+    columns = {}
+    for name in names:
+        if name in ("realization", "game"):
+            continue
+        col = np.concatenate([v[:, c.index(name)] if name in c else np.full(len(v), math.nan)
+                              for c, v in tables])  # fmt: skip
+        columns[name] = col[at]
     return RunMetrics(np.array(reals), np.array(common), columns)
 
 
