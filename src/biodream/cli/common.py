@@ -361,6 +361,8 @@ def condition_fields(a: argparse.Namespace) -> dict:
 
 
 def check_device(cfg: C.Config) -> None:
+    if cfg.device == "cpu":
+        return  # no torch import: a command refused later says so in a blink
     import torch
 
     if cfg.device.startswith("cuda") and not torch.cuda.is_available():

@@ -72,10 +72,8 @@ def _resume_config(a: argparse.Namespace, run_dir: Path) -> C.Config:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..training import train
     from ..worlds import WORLDS
 
-    set_threads(a.threads)
     if a.resume:
         run_dir = Path(a.resume)
         cfg = _resume_config(a, run_dir)
@@ -86,6 +84,9 @@ def run(a: argparse.Namespace) -> int:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         run_dir = Path(a.out) if a.out else Path("runs") / f"{cfg.world.replace(':', '-')}__{stamp}"
     check_device(cfg)
+    set_threads(a.threads)  # torch is imported once the command line is known to be good
+    from ..training import train
+
     logger = None
     if (board := tensorboard_dir(a)) is not None:
         from ..interop.tensorboard import TensorBoardLogger
