@@ -3,13 +3,19 @@ subprocess) and the check that an error is one line.
 
 Import them as ``from conftest import biodream, one_line`` (pytest puts ``tests/`` on the
 path); ``main_error`` is ``one_line`` for ``biodream.cli.main`` run in the test's process.
+``biodream_here`` runs the same command line in the test's process (no interpreter start
+and torch import, about 2-4 s each): for the refusals and short runs whose subject is what
+biodream does, not how a process starts, stops or is signalled; every command keeps its
+smoke test and an error test run as a user would (``biodream``).
 """
 
 from __future__ import annotations
 
+import io
 import os
 import subprocess
 import sys
+from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
 _SCRIPT = Path(sys.executable).with_name("biodream")
@@ -28,6 +34,23 @@ def biodream(*args, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
     return subprocess.run(
         [*BIODREAM, *map(str, args)], capture_output=True, text=True, timeout=timeout, **kw
     )
+
+
+def biodream_here(*args) -> subprocess.CompletedProcess:
+    """``biodream ARGS`` run by ``biodream.cli.main`` in this process, its exit code (an
+    argparse refusal's too) and what it printed on ``sys.stdout``/``sys.stderr`` returned as
+    :func:`biodream` returns them. An exception that is not a user error propagates (a
+    traceback a user would have seen fails the test)."""
+    from biodream import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        try:
+            code = cli.main([str(a) for a in args])
+        except SystemExit as stop:
+            code = stop.code if isinstance(stop.code, int) else 0 if stop.code is None else 1
+    return subprocess.CompletedProcess(["biodream", *map(str, args)], code, out.getvalue(),
+                                       err.getvalue())  # fmt: skip
 
 
 def start(*args) -> subprocess.Popen:

@@ -1,4 +1,6 @@
-"""The `biodream` commands run as a user runs them: a subprocess, a tiny budget."""
+"""The `biodream` commands run as a user runs them: a subprocess, a tiny budget. Each
+command's smoke test and one refusal go through the console script; further refusals run
+the same command lines in the test's process (``biodream_here``)."""
 
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import biodream, one_line
+from conftest import biodream, biodream_here, one_line
 
 from biodream import cli
 from biodream import config as C
@@ -206,7 +208,9 @@ def test_set_overrides_are_saved(tmp_path):
     ],
 )
 def test_bad_input_is_one_line_exit_2(tmp_path, args, needle):
-    line = one_line(biodream("train", *TINY, "--games", "1", "--out", str(tmp_path / "x"), *args))
+    line = one_line(
+        biodream_here("train", *TINY, "--games", "1", "--out", str(tmp_path / "x"), *args)
+    )
     assert needle in line
 
 
@@ -244,7 +248,7 @@ def test_dream_command_writes_strip_and_gif(tmp_path):
     p = biodream("dream", str(out), "--frames", "3", "--from-step", "1")  # Fig 4B's consecutive
     assert p.returncode == 0, p.stderr
     assert strip.stat().st_size > 100
-    line = one_line(biodream("dream", str(out), "--frames", "3", "--from-step", "999"))
+    line = one_line(biodream_here("dream", str(out), "--frames", "3", "--from-step", "999"))
     assert "--from-step 999" in line
 
 
@@ -274,7 +278,7 @@ def test_reproduce_list_and_figure(tmp_path):
     assert (out / "fig2c.png").exists()
     assert "fig2c" in biodream("list").stdout
     assert "fig9z" in one_line(biodream("reproduce", "fig9z", "--out", str(out)))
-    assert "--order" in one_line(biodream("reproduce", "fig2c", "--order", "fast"))
+    assert "--order" in one_line(biodream_here("reproduce", "fig2c", "--order", "fast"))
     # a protocol goes on from committed records: a done condition is not trained again
     rec = tmp_path / "rec"
     p = biodream("reproduce", "fig2c", "--out", str(out), "--save-records", str(rec))
@@ -287,7 +291,7 @@ def test_reproduce_list_and_figure(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "0 training run(s), 2 condition(s) already done" in p.stdout
     assert (again / "stats.csv").read_text() == (out / "stats.csv").read_text()
-    line = one_line(biodream("reproduce", "fig2c", "--recorded", str(tmp_path / "none")))
+    line = one_line(biodream_here("reproduce", "fig2c", "--recorded", str(tmp_path / "none")))
     assert "--recorded" in line and "no such folder" in line
 
 
@@ -318,7 +322,7 @@ def test_reproduce_several_panels_shares_their_conditions(tmp_path):
     )  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert sorted(x.name for x in (tmp_path / "d").iterdir() if x.is_dir()) == ["planning-n-fut-2"]
-    assert "no condition 'x'" in one_line(biodream("reproduce", "fig3d", "--skip", "x"))
+    assert "no condition 'x'" in one_line(biodream_here("reproduce", "fig3d", "--skip", "x"))
     # --no-reuse: the finished fig2c "no dreaming" beside it is not copied but trained here
     p = biodream("reproduce", "fig3c", *tiny, "--out", str(tmp_path / "fig3c-again"), "--no-reuse")
     assert p.returncode == 0, p.stderr
@@ -361,7 +365,9 @@ def test_encoder_train_tiny(tmp_path):
     meta = json.loads((mixed / "metrics.json").read_text())
     assert meta["agent_frames"] == [20, 16] and meta["agent_run"] == str(agent_run)
     assert 0 < meta["held_out_agent"]["ratio"] and "held-out agent frames" in p.stdout
-    bad = biodream("encoder", "train", "--agent-run", str(tmp_path / "none"), "--out", str(mixed))
+    bad = biodream_here(
+        "encoder", "train", "--agent-run", str(tmp_path / "none"), "--out", str(mixed)
+    )
     assert "Traceback" not in bad.stderr and bad.returncode != 0
 
 
@@ -405,17 +411,17 @@ def test_bench_trend_smoke(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "0-0:" in p.stdout and "2-2:" in p.stdout  # one stretch per checkpoint
     assert "from the checkpoint" in p.stdout and "ratio" in p.stdout
-    assert "not a run directory" in one_line(biodream("bench", "--trend", str(tmp_path / "x")))
+    assert "not a run directory" in one_line(biodream_here("bench", "--trend", str(tmp_path / "x")))
     (d / "checkpoint" / "state.safetensors").unlink()
-    assert "no checkpoint" in one_line(biodream("bench", "--trend", str(d)))
+    assert "no checkpoint" in one_line(biodream_here("bench", "--trend", str(d)))
 
 
 def test_encoder_train_refuses_bad_training_options():
     assert "must be > 0" in one_line(biodream("encoder", "train", "--lr", "0"))
-    assert "must be >= 1" in one_line(biodream("encoder", "train", "--batch-size", "0"))
-    assert "must be >= 1 (got -2)" in one_line(biodream("reproduce", "fig2c", "--parts", "-2"))
-    assert "pool" in one_line(biodream("encoder", "train", "--arch", "paper", "--pool", "2"))
-    assert "pool" in one_line(biodream("encoder", "train", "--pool", "3"))
+    assert "must be >= 1" in one_line(biodream_here("encoder", "train", "--batch-size", "0"))
+    assert "must be >= 1 (got -2)" in one_line(biodream_here("reproduce", "fig2c", "--parts", "-2"))
+    assert "pool" in one_line(biodream_here("encoder", "train", "--arch", "paper", "--pool", "2"))
+    assert "pool" in one_line(biodream_here("encoder", "train", "--pool", "3"))
     p = biodream("encoder", "train", "--help")
     assert "conv (default)" in " ".join(p.stdout.split()) and "--init" in p.stdout
 

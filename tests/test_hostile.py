@@ -2,8 +2,10 @@
 writer at a time, workers that die with ``reproduce``, every damaged or edited file refused
 with one line, and bad command lines refused before anything is written.
 
-Everything runs the ``biodream`` console script as a user does (a subprocess), on tiny
-``--preset debug`` runs.
+On tiny ``--preset debug`` runs. What is about processes (workers, signals, a second
+process, a full disk) runs the ``biodream`` console script as a user does (a subprocess),
+as do the fixtures that make the runs attacked; the refusals run the same command lines in
+the test's process (``biodream_here``).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import BIODREAM, ENV, biodream, one_line, start
+from conftest import BIODREAM, ENV, biodream, biodream_here, one_line, start
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
@@ -137,7 +139,7 @@ def test_crafted_pickle_in_a_checkpoint_never_runs(tmp_path, cartpole, form):
 
     # games 5..9 are replayed: the crafted metadata drops the checksum of the 10 games' rows
     rewrite_checkpoint(d, plant, lambda m: m.update(games_done="5") or m.pop("metrics_sha256"))
-    p = biodream("train", "--resume", d, "--no-progress")
+    p = biodream_here("train", "--resume", d, "--no-progress")
     assert p.returncode == 0, p.stderr
     assert not marker.exists()  # nothing ran
     assert "--trust-pickle" in p.stderr and "Traceback" not in p.stderr
@@ -154,7 +156,7 @@ def test_the_crafted_pickle_is_live_with_trust_pickle(tmp_path, cartpole):
     marker = tmp_path / "marker"
     state = STATE_PICKLE + pickle.dumps(Payload(marker))
     rewrite_checkpoint(d, lambda t: t.update({"world.0": _as_tensor(state)}))
-    line = one_line(biodream("train", "--resume", d, "--trust-pickle", "--no-progress"))
+    line = one_line(biodream_here("train", "--resume", d, "--trust-pickle", "--no-progress"))
     assert marker.exists() and "checkpoint" in line
 
 
@@ -163,7 +165,7 @@ def test_a_pickle_in_an_atari_checkpoint_is_refused(tmp_path, unfinished):
     evil = pickle.dumps(Payload(marker))
     rewrite_checkpoint(unfinished, lambda t: t.update({"world.0": _as_tensor(evil)}))
     before = files(unfinished)
-    line = one_line(biodream("train", "--resume", unfinished, "--no-progress"))
+    line = one_line(biodream_here("train", "--resume", unfinished, "--no-progress"))
     assert not marker.exists() and "checkpoint" in line
     assert files(unfinished) == before
 
@@ -178,7 +180,7 @@ def test_a_gymnasium_world_resumes_exactly_without_pickle(tmp_path, cartpole):
     p.send_signal(signal.SIGKILL)
     p.communicate()
     assert p.returncode == -signal.SIGKILL and games_done(e) == 5
-    assert biodream("train", "--resume", e, "--no-progress").returncode == 0
+    assert biodream_here("train", "--resume", e, "--no-progress").returncode == 0
     assert (e / "metrics.csv").read_bytes() == (cartpole / "metrics.csv").read_bytes()
     assert (e / "weights.safetensors").read_bytes() == (
         cartpole / "weights.safetensors"
@@ -210,7 +212,7 @@ def test_damaged_checkpoint_is_one_line_and_touches_nothing(unfinished, damage):
     state = unfinished / "checkpoint" / "state.safetensors"
     state.write_bytes(damage(state.read_bytes()))
     before = files(unfinished)
-    line = one_line(biodream("train", "--resume", unfinished, "--no-progress"))
+    line = one_line(biodream_here("train", "--resume", unfinished, "--no-progress"))
     assert "state.safetensors" in line and "checkpoint" in line
     assert files(unfinished) == before
 
@@ -228,7 +230,7 @@ def test_damaged_checkpoint_is_one_line_and_touches_nothing(unfinished, damage):
 def test_checksum_covers_every_metadata_entry(unfinished, edit):
     rewrite_checkpoint(unfinished, edit_meta=edit, rehash=False)
     before = files(unfinished)
-    line = one_line(biodream("train", "--resume", unfinished, "--no-progress"))
+    line = one_line(biodream_here("train", "--resume", unfinished, "--no-progress"))
     assert "state.safetensors" in line
     assert files(unfinished) == before
 
@@ -239,7 +241,7 @@ def test_no_checksum_with_changed_weights_is_refused(unfinished):
 
     rewrite_checkpoint(unfinished, change, lambda m: m.pop("sha256"), rehash=False)
     before = files(unfinished)
-    assert "checksum" in one_line(biodream("train", "--resume", unfinished, "--no-progress"))
+    assert "checksum" in one_line(biodream_here("train", "--resume", unfinished, "--no-progress"))
     assert files(unfinished) == before
 
 
@@ -248,7 +250,7 @@ def test_a_broken_config_json_is_refused(tmp_path, text):
     d = tmp_path / "run"
     d.mkdir()
     (d / "config.json").write_text(text)
-    assert "config.json" in one_line(biodream("train", "--resume", d))
+    assert "config.json" in one_line(biodream_here("train", "--resume", d))
     assert (d / "config.json").read_text() == text and len(list(d.iterdir())) == 1
 
 
@@ -262,7 +264,7 @@ def test_edited_config_json_is_refused(unfinished, key, value):
     node[key.split(".")[-1]] = value
     path.write_text(json.dumps(cfg, indent=2))
     before = files(unfinished)
-    line = one_line(biodream("train", "--resume", unfinished, "--no-progress"))
+    line = one_line(biodream_here("train", "--resume", unfinished, "--no-progress"))
     assert "config.json" in line
     assert files(unfinished) == before
 
@@ -280,7 +282,7 @@ def test_a_run_made_before_an_option_existed_still_resumes(unfinished):
     old = {k: v for k, v in cfg.items() if k not in ("device", "checkpoint_every")}
     digest = hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
     rewrite_checkpoint(unfinished, edit_meta=lambda m: m.update(config_sha256=digest))
-    p = biodream("train", "--resume", unfinished, "--no-progress")
+    p = biodream_here("train", "--resume", unfinished, "--no-progress")
     assert p.returncode == 0, p.stderr
     assert (unfinished / "DONE").exists() and rows(unfinished) == 12 * B
 
@@ -302,13 +304,13 @@ def test_a_run_made_before_an_option_existed_still_resumes(unfinished):
 )
 def test_resume_refuses_options_that_change_the_run(unfinished, args, key):
     before = files(unfinished)
-    line = one_line(biodream("train", "--resume", unfinished, "--no-progress", *args))
+    line = one_line(biodream_here("train", "--resume", unfinished, "--no-progress", *args))
     assert "--resume" in line and key in line
     assert files(unfinished) == before
 
 
 def test_resume_takes_the_saved_values_and_the_session_options(unfinished):
-    p = biodream(
+    p = biodream_here(
         "train", "--resume", unfinished, "--no-progress", "--seed", "0", "--preset", "debug",
         "--games", "12", "--device", "cpu", "--checkpoint-every", "5",
     )  # fmt: skip
@@ -323,7 +325,7 @@ def test_resume_takes_the_saved_values_and_the_session_options(unfinished):
 def test_a_second_writer_is_refused(unfinished):
     before = files(unfinished)
     with lock_run(unfinished):
-        line = one_line(biodream("train", "--resume", unfinished, "--no-progress"))
+        line = one_line(biodream_here("train", "--resume", unfinished, "--no-progress"))
         assert "being written by another biodream process" in line
     assert files(unfinished) == before
 
@@ -333,7 +335,7 @@ def test_two_trainings_at_once(tmp_path):
     d = tmp_path / "run"
     p = start("train", *RUN, "--games", 2000, "--out", d)
     wait_for(p, lambda: rows(d) >= B)
-    line = one_line(biodream("train", "--resume", d, "--no-progress"))
+    line = one_line(biodream_here("train", "--resume", d, "--no-progress"))
     assert "being written" in line
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
@@ -364,7 +366,7 @@ def test_a_second_reproduce_of_one_panel_folder_is_refused(tmp_path):
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
         args = ["--preset", "debug", "-B", 1, "--games", 1, "--jobs", 1, "--no-progress"]
-        line = one_line(biodream("reproduce", "fig2c", *args, "--out", out))
+        line = one_line(biodream_here("reproduce", "fig2c", *args, "--out", out))
         assert "another `biodream reproduce` is running on this panel folder" in line
         assert f"pid {holder.pid}" in line
         assert [p.name for p in out.iterdir()] == [".reproduce.lock"]  # nothing made
@@ -388,7 +390,7 @@ def test_a_second_sweep_of_one_folder_is_refused(tmp_path):
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
         args = ["--preset", "debug", "--games", 1, "--jobs", 1, "--no-progress"]
-        line = one_line(biodream("sweep", "--grid", "seed=0,1", *args, "--out", out))
+        line = one_line(biodream_here("sweep", "--grid", "seed=0,1", *args, "--out", out))
         assert "another `biodream sweep` is running on this folder" in line
         assert f"pid {holder.pid}" in line
         assert [p.name for p in out.iterdir()] == [".sweep.lock"]  # nothing trained
@@ -416,7 +418,7 @@ def test_a_planted_panel_lock_link_is_refused(tmp_path):
     target.write_text("mine\n")
     (out / ".reproduce.lock").symlink_to(target)
     args = ["--preset", "debug", "-B", 1, "--games", 1, "--jobs", 1, "--no-progress"]
-    line = one_line(biodream("reproduce", "fig2c", *args, "--out", out))
+    line = one_line(biodream_here("reproduce", "fig2c", *args, "--out", out))
     assert "a link, not a lock file" in line
     assert target.read_text() == "mine\n"
     assert sorted(p.name for p in out.iterdir()) == [".reproduce.lock"]
@@ -453,7 +455,7 @@ def _drop_game_0(p: Path) -> None:  # rows the checkpoint covers: refused, not a
 def test_damaged_metrics_csv_is_refused(unfinished, damage):
     damage(unfinished / "metrics.csv")
     before = files(unfinished)
-    line = one_line(biodream("train", "--resume", unfinished, "--no-progress"))
+    line = one_line(biodream_here("train", "--resume", unfinished, "--no-progress"))
     assert "metrics.csv" in line
     assert files(unfinished) == before
 
@@ -464,12 +466,12 @@ def test_damaged_metrics_csv_is_refused(unfinished, damage):
 def test_out_an_existing_file(tmp_path):
     f = tmp_path / "file"
     f.write_text("mine")
-    assert "file" in one_line(biodream("train", *RUN, "--games", 1, "--out", f))
+    assert "file" in one_line(biodream_here("train", *RUN, "--games", 1, "--out", f))
     assert f.read_text() == "mine"
 
 
 def test_out_a_name_over_255_characters(tmp_path):
-    line = one_line(biodream("train", *RUN, "--games", 1, "--out", tmp_path / ("x" * 300)))
+    line = one_line(biodream_here("train", *RUN, "--games", 1, "--out", tmp_path / ("x" * 300)))
     assert "too long" in line.lower()
 
 
@@ -479,7 +481,7 @@ def test_out_a_read_only_folder(tmp_path):
     ro.chmod(0o500)
     if os.access(ro, os.W_OK):
         pytest.skip("this user writes into read-only folders (root)")
-    line = one_line(biodream("train", *RUN, "--games", 1, "--out", ro / "run"), code=1)
+    line = one_line(biodream_here("train", *RUN, "--games", 1, "--out", ro / "run"), code=1)
     assert "ermission" in line
 
 
@@ -493,26 +495,28 @@ def test_disk_full_is_one_line_and_keeps_what_was_written(tmp_path):
 
     p = biodream("train", *RUN, "--games", 12, "--out", d, preexec_fn=limit)
     assert "too large" in one_line(p, code=1).lower()
-    assert biodream("train", "--resume", d, "--no-progress").returncode == 0
+    assert biodream_here("train", "--resume", d, "--no-progress").returncode == 0
     assert run_finished(d) and rows(d) == 12 * B
 
 
 def test_networks_too_large_for_memory(tmp_path):
     out = tmp_path / "x"
-    line = one_line(biodream("train", *RUN, "--games", 1, "--set", "model.N=100000", "--out", out))
+    line = one_line(
+        biodream_here("train", *RUN, "--games", 1, "--set", "model.N=100000", "--out", out)
+    )
     assert "GiB" in line and not out.exists()
 
 
 def test_config_json_a_directory(tmp_path):
     d = tmp_path / "run"
     (d / "config.json").mkdir(parents=True)
-    assert "config.json" in one_line(biodream("train", "--resume", d, "--no-progress"))
+    assert "config.json" in one_line(biodream_here("train", "--resume", d, "--no-progress"))
 
 
 def test_games_0_and_record_beyond_the_run_are_refused_up_front(tmp_path):
     out = tmp_path / "x"
-    assert "games" in one_line(biodream("train", *RUN, "--games", 0, "--out", out))
-    line = one_line(biodream("train", *RUN, "--games", 3, "--record", "999", "--out", out))
+    assert "games" in one_line(biodream_here("train", *RUN, "--games", 0, "--out", out))
+    line = one_line(biodream_here("train", *RUN, "--games", 3, "--record", "999", "--out", out))
     assert "999" in line and not out.exists()
 
 
@@ -520,14 +524,14 @@ def test_a_hand_made_done_is_not_believed(unfinished):
     (unfinished / "DONE").write_text("")
     (unfinished / "weights.safetensors").write_bytes(b"")
     assert not run_finished(unfinished)
-    p = biodream("train", "--resume", unfinished, "--no-progress")
+    p = biodream_here("train", "--resume", unfinished, "--no-progress")
     assert p.returncode == 0, p.stderr
     assert run_finished(unfinished) and rows(unfinished) == 12 * B
 
 
 def test_encoder_with_no_held_out_frame_is_refused(tmp_path):
     out = tmp_path / "enc"
-    line = one_line(biodream("encoder", "train", "--frames", 1, "--out", out))
+    line = one_line(biodream_here("encoder", "train", "--frames", 1, "--out", out))
     assert "frames" in line and not out.exists()
 
 
@@ -559,7 +563,7 @@ def test_figure_on_a_truncated_record(tmp_path, recorded):
     shutil.copytree(recorded, out)
     for npz in out.rglob("records/*.npz"):
         npz.write_bytes(npz.read_bytes()[: npz.stat().st_size // 2])
-    assert "record" in one_line(biodream("figure", "fig1d", out))
+    assert "record" in one_line(biodream_here("figure", "fig1d", out))
 
 
 def test_figure_on_a_non_numeric_metrics_row(tmp_path, stopped):
@@ -572,7 +576,7 @@ def test_figure_on_a_non_numeric_metrics_row(tmp_path, stopped):
     cells[4] = "lots"  # the reward
     lines[1] = ",".join(cells)
     m.write_text("".join(lines))
-    line = one_line(biodream("figure", "fig2c", out))
+    line = one_line(biodream_here("figure", "fig2c", out))
     assert "lots" in line and "not a number" in line
 
 
@@ -580,7 +584,7 @@ def test_dream_on_weights_missing_a_tensor(tmp_path, unfinished):
     w = unfinished / "weights.safetensors"
     t = load_file(str(unfinished / "checkpoint" / "state.safetensors"))
     save_file({k: v for k, v in t.items() if k != "agent.W"}, str(w))
-    assert "agent.W" in one_line(biodream("dream", unfinished, "--out", tmp_path / "dr"))
+    assert "agent.W" in one_line(biodream_here("dream", unfinished, "--out", tmp_path / "dr"))
 
 
 # --------------------------------------------------------------------------- reproduce

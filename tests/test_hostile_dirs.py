@@ -3,8 +3,10 @@ link, no module it chooses imported, no allocation it sizes beyond the limits, n
 taken silently, no hang on a FIFO, no traceback; bad command lines refused before anything
 is made.
 
-Every case runs the ``biodream`` console script (a subprocess) on tiny ``--preset debug``
-runs, and fails on the code before issue 27.
+The runs it attacks are made by the ``biodream`` console script (a subprocess), as is the
+FIFO case (a hang must end in a timeout, not stop the suite) and the module-choice case
+(it needs its own working directory); the other cases run the same command lines in the
+test's process (``biodream_here``). Each fails on the code before issue 27.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import ENV, biodream, one_line
+from conftest import ENV, biodream, biodream_here, one_line
 from safetensors.torch import load_file, save_file
 
 from biodream.runs import run_finished
@@ -79,7 +81,7 @@ def test_resume_writes_through_no_planted_link(tmp_path, unfinished, name):
     # fails before issue 27: the temporary (or reward.png) was opened through the link
     target = tmp_path / "target"
     plant(unfinished / name, target)
-    p = biodream("train", "--resume", unfinished, "--no-progress")
+    p = biodream_here("train", "--resume", unfinished, "--no-progress")
     assert p.returncode == 0, p.stderr
     assert target.read_text() == SECRET
 
@@ -93,7 +95,7 @@ def test_resume_truncating_metrics_writes_through_no_link(tmp_path, done):
     (done / "DONE").unlink()
     target = tmp_path / "target"
     plant(done / "metrics.csv.tmp", target)
-    p = biodream("train", "--resume", done, "--no-progress")
+    p = biodream_here("train", "--resume", done, "--no-progress")
     assert p.returncode == 0, p.stderr
     assert target.read_text() == SECRET
 
@@ -108,7 +110,7 @@ def test_resume_refuses_a_linked_folder(tmp_path, unfinished, name):
     cfg = json.loads((unfinished / "config.json").read_text())
     cfg["record"] = [2]
     (unfinished / "config.json").write_text(json.dumps(cfg))
-    p = biodream("train", "--resume", unfinished, "--no-progress")
+    p = biodream_here("train", "--resume", unfinished, "--no-progress")
     assert "link" in one_line(p)
     assert list(outside.iterdir()) == []
 
@@ -118,7 +120,7 @@ def test_fresh_train_into_a_folder_with_a_planted_config_tmp(tmp_path):
     out.mkdir()
     target = tmp_path / "target"
     plant(out / "config.json.tmp", target)
-    p = biodream("train", *RUN, "--games", 1, "--out", out)
+    p = biodream_here("train", *RUN, "--games", 1, "--out", out)
     assert p.returncode == 0, p.stderr
     assert target.read_text() == SECRET
 
@@ -130,12 +132,12 @@ def test_dream_writes_through_no_link(tmp_path, done, name):
         outside = tmp_path / "outside"
         outside.mkdir()
         (done / "dream").symlink_to(outside, target_is_directory=True)
-        p = biodream("dream", done)
+        p = biodream_here("dream", done)
         assert "link" in one_line(p)
         assert list(outside.iterdir()) == []
     else:
         plant(done / name, target)
-        p = biodream("dream", done)
+        p = biodream_here("dream", done)
         assert p.returncode == 0, p.stderr
         assert target.read_text() == SECRET
 
@@ -148,7 +150,7 @@ def test_diagnose_and_export_write_into_no_linked_folder(tmp_path, done, command
     (done / sub).symlink_to(outside, target_is_directory=True)
     args = ["--games", 2, "--horizon", 5, "--plans", 1, "--no-progress"]
     args = args if command == "diagnose" else []
-    p = biodream(command, done, *args)
+    p = biodream_here(command, done, *args)
     assert "link" in one_line(p)
     assert list(outside.iterdir()) == []
 
@@ -156,7 +158,7 @@ def test_diagnose_and_export_write_into_no_linked_folder(tmp_path, done, command
 def test_stats_writes_through_no_cost_json_link(tmp_path, done):
     target = tmp_path / "target"
     plant(done / "cost.json", target)
-    p = biodream("stats", done)
+    p = biodream_here("stats", done)
     assert p.returncode == 0, p.stderr
     assert target.read_text() == SECRET
     assert json.loads((done / "cost.json").read_text())  # the report, in the run directory
@@ -169,7 +171,7 @@ def test_figure_writes_through_no_link(tmp_path, finished, name):
         shutil.copytree(finished, out / cond)
     target = tmp_path / "target"
     plant(out / name, target)
-    p = biodream("figure", "fig2c", out)
+    p = biodream_here("figure", "fig2c", out)
     assert p.returncode == 0, p.stderr
     assert target.read_text() == SECRET
 
@@ -179,7 +181,7 @@ def test_sweep_writes_through_no_summary_link(tmp_path):
     out.mkdir()
     target = tmp_path / "target"
     plant(out / "summary.csv", target)
-    p = biodream("sweep", "--grid", "seed=1", *RUN, "--games", 1, "--out", out, "--jobs", 1)
+    p = biodream_here("sweep", "--grid", "seed=1", *RUN, "--games", 1, "--out", out, "--jobs", 1)
     assert p.returncode == 0, p.stderr
     assert target.read_text() == SECRET
 
@@ -225,7 +227,7 @@ def test_a_run_directory_cannot_choose_a_module_to_import(tmp_path, done):
 
 
 def test_an_unknown_gym_module_is_one_line(tmp_path):
-    p = biodream("train", *RUN, "--world", "gym:nosuchmodule:Foo-v0", "--out", tmp_path / "r")
+    p = biodream_here("train", *RUN, "--world", "gym:nosuchmodule:Foo-v0", "--out", tmp_path / "r")
     assert "nosuchmodule" in one_line(p)
     assert not (tmp_path / "r").exists()
 
@@ -238,7 +240,7 @@ def test_an_unknown_gym_module_is_one_line(tmp_path):
     [("pong-pixels", "world_options.dim=100000"), ("pong-ram", "phases.T=1000000000000")],
 )
 def test_sizes_a_config_sets_are_bounded(tmp_path, world, key):
-    p = biodream("train", *RUN, "--world", world, "--set", key, "--out", tmp_path / "r")
+    p = biodream_here("train", *RUN, "--world", world, "--set", key, "--out", tmp_path / "r")
     assert "limit" in one_line(p)
 
 
@@ -246,7 +248,7 @@ def test_sizes_read_from_a_run_directory_are_bounded(done):
     cfg = json.loads((done / "config.json").read_text())
     cfg["phases"]["T"] = 10**9
     (done / "config.json").write_text(json.dumps(cfg))
-    assert "limit" in one_line(biodream("train", "--resume", done, "--no-progress"))
+    assert "limit" in one_line(biodream_here("train", "--resume", done, "--no-progress"))
 
 
 def _bomb(path: Path) -> None:
@@ -265,7 +267,7 @@ def test_a_record_claiming_a_huge_array_is_refused(tmp_path, finished):
     shutil.copytree(finished, out / "awake")
     for npz in (out / "awake" / "records").glob("game_*.npz"):
         _bomb(npz)
-    assert "record" in one_line(biodream("figure", "fig1c", out))
+    assert "record" in one_line(biodream_here("figure", "fig1c", out))
 
 
 # --------------------------------------------------------------------------- damage
@@ -282,7 +284,7 @@ def _edit_reward(d: Path) -> None:
 def test_an_edited_covered_metrics_row_is_refused_on_resume(done):
     _edit_reward(done)
     (done / "DONE").unlink()
-    p = biodream("train", "--resume", done, "--no-progress")
+    p = biodream_here("train", "--resume", done, "--no-progress")
     assert "edited" in one_line(p)
 
 
@@ -345,7 +347,7 @@ def test_dream_and_export_refuse_damaged_weights(tmp_path, done, damage, command
     if command == "export" and damage is _flip_checkpoint_only:
         pytest.skip("export reads weights.safetensors only")
     damage(done)
-    one_line(biodream(command, done, "--out", tmp_path / "o"))
+    one_line(biodream_here(command, done, "--out", tmp_path / "o"))
 
 
 def test_figure_refuses_a_damaged_record_instead_of_drawing_noops(tmp_path, finished):
@@ -355,7 +357,7 @@ def test_figure_refuses_a_damaged_record_instead_of_drawing_noops(tmp_path, fini
         b = bytearray(npz.read_bytes())
         b[len(b) // 2] ^= 0xFF
         npz.write_bytes(bytes(b))
-    assert "record" in one_line(biodream("figure", "fig1c", out))
+    assert "record" in one_line(biodream_here("figure", "fig1c", out))
 
 
 def test_figure_ignores_a_record_not_named_by_a_game(tmp_path, finished):
@@ -364,7 +366,7 @@ def test_figure_ignores_a_record_not_named_by_a_game(tmp_path, finished):
     shutil.copy(
         out / "awake" / "records" / "game_1.npz", out / "awake" / "records" / "game_abc.npz"
     )
-    p = biodream("figure", "fig1c", out)
+    p = biodream_here("figure", "fig1c", out)
     assert p.returncode == 0, p.stderr
 
 
@@ -376,7 +378,7 @@ def test_figure_on_a_record_missing_a_key(tmp_path, finished):
     del data["action"]
     with open(npz, "wb") as f:
         np.savez(f, **data)
-    assert "action" in one_line(biodream("figure", "fig1c", out))
+    assert "action" in one_line(biodream_here("figure", "fig1c", out))
 
 
 # --------------------------------------------------------------------------- tracebacks, hangs
@@ -387,7 +389,7 @@ def test_malformed_timing_blocks_do_not_stop_a_resume(done):
     (done / "timing.json").write_text(
         json.dumps({"seconds": 1, "sessions": 1, "games": 2, "blocks": [[0], "x", [1, 2]]})
     )
-    p = biodream("train", "--resume", done, "--no-progress")
+    p = biodream_here("train", "--resume", done, "--no-progress")
     assert p.returncode == 0, p.stderr
     assert run_finished(done)
 
@@ -395,14 +397,14 @@ def test_malformed_timing_blocks_do_not_stop_a_resume(done):
 def test_compare_on_a_header_only_metrics_csv(tmp_path, done):
     m = done / "metrics.csv"
     m.write_text(m.read_text().splitlines()[0] + "\n")
-    assert "no game" in one_line(biodream("compare", f"a={done}"))
+    assert "no game" in one_line(biodream_here("compare", f"a={done}"))
 
 
 def test_stats_on_garbage_metrics(done):
     m = done / "metrics.csv"
     lines = m.read_text().splitlines()
     m.write_text(lines[0] + "\n" + ",".join(["x"] * len(lines[0].split(","))) + "\n")
-    one_line(biodream("stats", done))
+    one_line(biodream_here("stats", done))
 
 
 @pytest.mark.parametrize(
@@ -423,7 +425,7 @@ def test_a_fifo_is_refused_not_waited_on(done, name, command):
 def test_resume_of_a_finished_run_that_lost_a_row_keeps_done(done):
     lines = (done / "metrics.csv").read_text().splitlines(keepends=True)
     (done / "metrics.csv").write_text("".join(lines[:-1]))
-    one_line(biodream("train", "--resume", done, "--no-progress"))
+    one_line(biodream_here("train", "--resume", done, "--no-progress"))
     assert (done / "DONE").exists()
 
 
@@ -431,11 +433,11 @@ def test_figure_changes_nothing_before_refusing_a_stats_txt_folder(tmp_path, fin
     out = tmp_path / "fig2c"
     for cond in ("no-dreaming", "dreaming"):
         shutil.copytree(finished, out / cond)
-    assert biodream("figure", "fig2c", out).returncode == 0
+    assert biodream_here("figure", "fig2c", out).returncode == 0
     before = os.stat(out / "fig2c.png")
     (out / "stats.txt").unlink()
     (out / "stats.txt").mkdir()
-    one_line(biodream("figure", "fig2c", out))
+    one_line(biodream_here("figure", "fig2c", out))
     after = os.stat(out / "fig2c.png")
     assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
 
@@ -486,13 +488,13 @@ def test_bad_command_lines_are_refused_up_front(tmp_path, args):
     ],
 )
 def test_reproduce_makes_no_folder_for_a_bad_config(tmp_path, args):
-    p = biodream("reproduce", "fig2c", "--preset", "debug", *args, "--out", tmp_path / "R")
+    p = biodream_here("reproduce", "fig2c", "--preset", "debug", *args, "--out", tmp_path / "R")
     one_line(p)
     assert not (tmp_path / "R").exists()
 
 
 def test_dream_from_step_out_of_range_makes_no_folder(tmp_path, done):
-    p = biodream("dream", done, "--from-step", 1000, "--out", tmp_path / "D")
+    p = biodream_here("dream", done, "--from-step", 1000, "--out", tmp_path / "D")
     assert "from-step" in one_line(p)
     assert not (tmp_path / "D").exists()
 
@@ -501,9 +503,9 @@ def test_a_figure_refuses_the_folder_of_another_panel(tmp_path, finished):
     out = tmp_path / "fig2c"
     for cond in ("no-dreaming", "dreaming"):
         shutil.copytree(finished, out / cond)
-    assert biodream("figure", "fig2c", out).returncode == 0
+    assert biodream_here("figure", "fig2c", out).returncode == 0
     before = (out / "stats.txt").read_bytes()
-    assert "fig2c" in one_line(biodream("figure", "fig3d", out))
+    assert "fig2c" in one_line(biodream_here("figure", "fig3d", out))
     assert (out / "stats.txt").read_bytes() == before
 
 
@@ -515,7 +517,7 @@ def test_a_crafted_gym_state_is_refused_in_one_line(tmp_path, attack):
 
     d = tmp_path / "cartpole"
     args = ["--world", "gym:CartPole-v1", "--set", "phases.T_startup=0", "--games", 3]
-    p = biodream("train", *RUN, *args, "--checkpoint-every", 1, "--out", d)
+    p = biodream_here("train", *RUN, *args, "--checkpoint-every", 1, "--out", d)
     assert p.returncode == 0, p.stderr
     (d / "DONE").unlink()
     (d / "weights.safetensors").unlink()
@@ -534,7 +536,7 @@ def test_a_crafted_gym_state_is_refused_in_one_line(tmp_path, attack):
     meta.pop("metrics_sha256", None)
     meta["sha256"] = digest(t, meta)
     save_file(t, str(path), metadata=meta)
-    assert "checkpoint" in one_line(biodream("train", "--resume", d, "--no-progress"))
+    assert "checkpoint" in one_line(biodream_here("train", "--resume", d, "--no-progress"))
 
 
 @pytest.mark.parametrize("attack", ["garbage-ale", "short-head"])
@@ -548,7 +550,7 @@ def test_a_crafted_atari_state_is_refused_in_one_line(tmp_path, attack):
 
     d = tmp_path / "pong"
     args = ["--world", "pong-ram", "--set", "phases.T=5", "--set", "phases.T_startup=2"]
-    p = biodream("train", *RUN, *args, "--games", 3, "--checkpoint-every", 1, "--out", d)
+    p = biodream_here("train", *RUN, *args, "--games", 3, "--checkpoint-every", 1, "--out", d)
     assert p.returncode == 0, p.stderr
     (d / "DONE").unlink()
     (d / "weights.safetensors").unlink()
@@ -568,7 +570,7 @@ def test_a_crafted_atari_state_is_refused_in_one_line(tmp_path, attack):
     meta.pop("metrics_sha256", None)
     meta["sha256"] = digest(t, meta)
     save_file(t, str(path), metadata=meta)
-    p = biodream("train", "--resume", d, "--no-progress")
+    p = biodream_here("train", "--resume", d, "--no-progress")
     assert "Traceback" not in p.stderr
     if p.returncode != 0:
         assert "checkpoint" in one_line(p)
@@ -595,7 +597,7 @@ def test_encoder_train_writes_through_no_planted_link(tmp_path):
     targets = {name: tmp_path / f"user-{name}" for name in ENCODER_FILES}
     for name, target in targets.items():
         plant(out / name, target)
-    p = biodream(*ENCODER, "--out", out)
+    p = biodream_here(*ENCODER, "--out", out)
     assert p.returncode == 0, p.stderr
     for name, target in targets.items():
         assert target.read_text() == SECRET, name
@@ -606,7 +608,7 @@ def test_encoder_train_writes_through_no_planted_link(tmp_path):
 def test_encoder_train_refuses_a_folder_where_a_file_belongs_before_training(tmp_path):
     out = tmp_path / "enc"
     (out / "curve.png").mkdir(parents=True)
-    assert "curve.png" in one_line(biodream(*ENCODER, "--out", out))
+    assert "curve.png" in one_line(biodream_here(*ENCODER, "--out", out))
     assert [p.name for p in out.iterdir()] == ["curve.png"]  # nothing trained, nothing written
 
 
@@ -717,7 +719,7 @@ def test_bench_trend_on_a_malformed_timing_json(tmp_path, done, timing):
     (done / "timing.json").write_text(timing)
     before = _tree(done)
     report = tmp_path / "trend.txt"
-    p = biodream("bench", "--trend", done, "--games", 1, "--out", report)
+    p = biodream_here("bench", "--trend", done, "--games", 1, "--out", report)
     assert "timing.json: damaged" in one_line(p)
     assert p.stdout == ""
     assert _tree(done) == before and not report.exists()
@@ -740,10 +742,10 @@ def test_a_bad_sweep_grid_leaves_nothing_behind(tmp_path, grid, needle):
     """A grid point that training would refuse is refused before any folder is made: no
     empty --out left behind, and in an existing --out nothing new."""
     out = tmp_path / "sweep"
-    line = one_line(biodream(*SWEEP, "--grid", grid, "--out", out))
+    line = one_line(biodream_here(*SWEEP, "--grid", grid, "--out", out))
     assert needle in line and "grid point" in line
     assert not out.exists()
     out.mkdir()
     (out / "notes.txt").write_text("mine\n")
-    one_line(biodream(*SWEEP, "--grid", grid, "--out", out))
+    one_line(biodream_here(*SWEEP, "--grid", grid, "--out", out))
     assert [p.name for p in out.iterdir()] == ["notes.txt"]

@@ -162,3 +162,29 @@ def test_license_citation_and_project_urls():
     assert "Towards biologically plausible Dreaming and Planning" in cff
     py = (ROOT / "pyproject.toml").read_text()
     assert "[project.urls]" in py and "classifiers" in py and 'license-files = ["LICENSE"]' in py
+
+
+def test_a_refused_command_line_imports_no_torch(tmp_path):
+    """A wrong world, panel, condition or folder is refused before torch is imported (half
+    a second, not the three or more seconds of loading torch): one process runs each
+    refusal through ``biodream.cli.main`` and checks ``sys.modules`` after it."""
+    refusals = [
+        ["train", "--world", "tetris", "--out", str(tmp_path / "t")],
+        ["reproduce", "fig9z"],
+        ["reproduce", "fig2c", "--only", "nosuch"],
+        ["figure", "fig9z", str(tmp_path)],
+        ["figure", "fig2c", str(tmp_path / "none")],
+        ["dream", str(tmp_path / "none")],
+    ]
+    code = (
+        "import sys, json\n"
+        "from biodream import cli\n"
+        f"for argv in json.loads({json.dumps(json.dumps(refusals))}):\n"
+        "    assert cli.main(argv) == 2, argv\n"
+        "    assert 'torch' not in sys.modules, argv\n"
+        "print('ok')\n"
+    )
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120, env=env)  # fmt: skip
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-2000:]

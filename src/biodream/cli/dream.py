@@ -31,11 +31,11 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
+    if not Path(a.run_dir).is_dir():  # refused before torch is imported
+        raise UserError(f"{a.run_dir}: no such run directory")
     from ..watch import watch_dream
 
     set_threads(None)
-    if not Path(a.run_dir).is_dir():
-        raise UserError(f"{a.run_dir}: no such run directory")
     out = Path(a.out) if a.out else None
     for p in watch_dream(Path(a.run_dir), out, a.realization, a.frames, from_step=a.from_step):
         print(p)

@@ -15,10 +15,13 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..experiments import redraw
+    from ..panels import get_panel
 
+    get_panel(a.panel)  # a wrong name or folder is refused before torch is imported
     if not Path(a.dir).is_dir():
         raise UserError(f"{a.dir}: no such directory")
+    from ..experiments import redraw
+
     for p in redraw(a.panel, Path(a.dir)):
         print(p)
     return 0

@@ -139,7 +139,6 @@ def _recorded_dir(path: str | None) -> Path | None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..experiments import run_panels
     from ..panels import PANELS, ExperimentError, get_panel, select_conditions
 
     names = (
@@ -150,7 +149,6 @@ def run(a: argparse.Namespace) -> int:
     panels = select_conditions([get_panel(n) for n in names], a.only, a.skip)
     if not panels:
         raise ExperimentError("--only/--skip left no condition to run")
-    set_threads(a.threads)
     check_device_option(a)
     if len(panels) == 1:
         outs = [Path(a.out) if a.out else Path("runs") / panels[0].name]
@@ -183,6 +181,10 @@ def run(a: argparse.Namespace) -> int:
             for d in saved:
                 print(f"  {d}")
         return 0
+    from ..experiments import run_panels  # after the checks above: a refusal needs no torch
+
+    set_threads(a.threads)
+
     t0 = time.time()
     run_panels(
         list(zip(panels, outs, strict=True)),
