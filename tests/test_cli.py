@@ -437,8 +437,9 @@ def test_speed_benchmarks_smoke(tmp_path):
         assert p.returncode == 0, p.stderr
         return p.stdout
 
-    out = script("over_a_run.py", "--games", "25", "--B", "1", "model.N=30", "agent.N=30")
-    assert "games    0-  24:" in out and "s/game" in out
+    out = script("over_a_run.py", "--games", "4", "--every", "2", "--B", "1", "model.N=30",
+                 "agent.N=30")  # fmt: skip
+    assert "games    0-   1:" in out and "games    2-   3:" in out and "s/game" in out
     assert "B =   1:" in script("batch_sizes.py", "--batches", "1", "--games", "1")
     assert "pong-pixels:" in script("world_step.py", "--steps", "5")
     out = script("branch_warmup.py", "--games", "1", "--rounds", "1", "--realizations", "1")

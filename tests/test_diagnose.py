@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import biodream, one_line
+from conftest import biodream, biodream_here, one_line
 from synthetic import SMALL_PONG
 
 from biodream.config import resolve
@@ -69,8 +69,8 @@ def test_diagnose_bad_input(run_dir: Path, tmp_path: Path) -> None:
         [str(run_dir), "--plans", "40"],
         [str(run_dir), "--horizon", "500"],
         [str(run_dir), "--games", "1"],
-    ):
-        one_line(biodream("diagnose", *args))
+    ):  # the first as a user runs it, the others in this process
+        one_line((biodream if args[0].endswith("nothing") else biodream_here)("diagnose", *args))
 
 
 def test_cosine_of_expected_updates() -> None:
@@ -140,7 +140,7 @@ def test_compare_command(run_dir: Path, tmp_path: Path) -> None:
         [f"a={run_dir}", "--against", "b"],
         [f"a={run_dir}", f"b={run_dir}", "--against", "a"],  # 3 games: no block from game 50
     ):
-        one_line(biodream("compare", *bad))
+        one_line((biodream if bad == ["x"] else biodream_here)("compare", *bad))
 
 
 def test_watch_dreams_as_the_run_dreams(run_dir: Path, tmp_path: Path) -> None:

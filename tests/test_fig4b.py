@@ -6,7 +6,7 @@ which. Tiny Boxing runs with an untrained encoder."""
 from __future__ import annotations
 
 import pytest
-from conftest import biodream
+from conftest import biodream, biodream_here
 
 from biodream.worlds.encoder_training import make_autoencoder
 from biodream.worlds.encoders import save_encoder
@@ -38,11 +38,11 @@ def test_fig4b_draws_from_a_trained_fig4a_dreaming_run(tmp_path, tiny):
     assert not (d / "metrics.csv").exists() and not (d / "weights.safetensors").exists()
     assert sorted(x.name for x in (d / "records").iterdir()) == ["dream_2.npz", "game_2.npz"]
     assert (root / "fig4b" / "fig4b.png").is_file()
-    again = biodream("reproduce", "fig4b", *tiny, "--out", root / "fig4b", timeout=600)
+    again = biodream_here("reproduce", "fig4b", *tiny, "--out", root / "fig4b")
     assert again.returncode == 0 and "before" in again.stdout and "kept" in again.stdout
-    status = biodream("reproduce", "fig4b", "--status", "--out", root / "fig4b", timeout=600)
+    status = biodream_here("reproduce", "fig4b", "--status", "--out", root / "fig4b")
     assert status.returncode == 0 and "drawn" in status.stdout
-    assert biodream("figure", "fig4b", root / "fig4b").returncode == 0
+    assert biodream_here("figure", "fig4b", root / "fig4b").returncode == 0
 
 
 def test_fig4b_trains_its_own_without_a_fig4a_run(tmp_path, tiny):

@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import biodream, one_line
+from conftest import biodream, biodream_here, one_line
 
 pytest.importorskip("gymnasium")
 
@@ -396,4 +396,4 @@ def test_stats_counts_from_metrics_and_config(tiny):
 )
 def test_interop_bad_input_is_one_line(tiny, args, words):
     args = [str(tiny[0]) if a == "RUN" else a for a in args]
-    assert words in one_line(biodream(*args))
+    assert words in one_line(biodream_here(*args))

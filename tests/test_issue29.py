@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import biodream, one_line
+from conftest import biodream, biodream_here, one_line
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -110,7 +110,7 @@ def test_stats_json(tiny):
 
 
 def test_dream_from_step_out_of_range_fails_before_playing(tiny):
-    assert "--from-step 500" in one_line(biodream("dream", str(tiny), "--from-step", "500"))
+    assert "--from-step 500" in one_line(biodream_here("dream", str(tiny), "--from-step", "500"))
     assert not (tiny / "dream").exists()  # nothing played, nothing written
 
 
