@@ -2,8 +2,7 @@
 subprocess) and the check that an error is one line.
 
 Import them as ``from conftest import biodream, one_line`` (pytest puts ``tests/`` on the
-path); ``main_error`` is ``one_line`` for ``biodream.cli.main`` run in the test's process.
-``biodream_here`` runs the same command line in the test's process (no interpreter start
+path). ``biodream_here`` runs the same command line in the test's process (no interpreter start
 and torch import, about 2-4 s each): for the refusals and short runs whose subject is what
 biodream does, not how a process starts, stops or is signalled; every command keeps its
 smoke test and an error test run as a user would (``biodream``).
@@ -73,14 +72,4 @@ def one_line(p: subprocess.CompletedProcess, code: int = 2) -> str:
     lines = [ln for ln in lines if not ln.startswith("biodream: note")]
     assert p.returncode == code and len(lines) == 1, (p.returncode, p.stdout, p.stderr)
     assert "Traceback" not in p.stderr
-    return lines[0]
-
-
-def main_error(code: int, capsys) -> str:
-    """The same for ``biodream.cli.main`` called in this process (its exit code, and what
-    ``capsys`` caught on stderr)."""
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "Traceback" not in err, err
     return lines[0]

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 import torch
-from conftest import biodream, main_error
+from conftest import biodream, biodream_here, one_line
 
 from biodream import cli, parallel, stats
 from biodream.sweep import GridPoint, grid_points, parse_grid
@@ -74,7 +74,7 @@ def test_tiny_sweep_trains_each_point_and_skips_it_after(tmp_path, capsys):
     assert cli.main([*sweep, "--set", "model.lr_W=0.002"]) == 0  # again: nothing to train
     assert stamps() == before
     # a point whose directory holds another config is refused, nothing is touched
-    line = main_error(cli.main([*sweep, "--set", "model.lr_W=0.003"]), capsys)
+    line = one_line(biodream_here(*sweep, "--set", "model.lr_W=0.003"))
     assert "another config" in line and "model.lr_W" in line
     assert stamps() == before
 
@@ -95,16 +95,16 @@ def test_tiny_sweep_trains_each_point_and_skips_it_after(tmp_path, capsys):
         ([], "--grid"),
     ],
 )
-def test_bad_sweep_is_one_line_exit_2(tmp_path, capsys, args, needle):
+def test_bad_sweep_is_one_line_exit_2(tmp_path, args, needle):
     out = tmp_path / "sweep"
-    assert needle in main_error(cli.main(["sweep", *TINY, "--out", str(out), *args]), capsys)
+    assert needle in one_line(biodream_here("sweep", *TINY, "--out", str(out), *args))
     assert not out.exists()
 
 
-def test_without_ray_the_error_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+def test_without_ray_the_error_says_how_to_install_it(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     args = ["reproduce", "fig2c", *TINY, "--backend", "ray", "--out", str(tmp_path / "x")]
-    line = main_error(cli.main(args), capsys)
+    line = one_line(biodream_here(*args))
     assert "Ray is not installed: pip install 'biodream[ray]'" in line
     with pytest.raises(parallel.TaskError, match="Ray is not installed"):
         parallel.run_tasks([], backend="ray")

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import BIODREAM, ENV, main_error
+from conftest import BIODREAM, ENV, biodream_here, one_line
 
 from biodream import cli
 from biodream.config import resolve
@@ -223,11 +223,11 @@ def test_kill_during_a_checkpoint_write_leaves_the_previous_one(tmp_path, monkey
 # --------------------------------------------------------------------------- NaN
 
 
-def test_diverging_run_stops_with_one_line_and_keeps_its_good_checkpoint(tmp_path, capsys):
+def test_diverging_run_stops_with_one_line_and_keeps_its_good_checkpoint(tmp_path):
     d = tmp_path / "run"
     args = ["train", "--preset", "debug", "--games", "8", "-B", str(B), "--start-learn", "3"]
     args += ["--checkpoint-every", "2", "--set", "agent.lr_W=1e38", "--no-progress"]
-    line = main_error(cli.main([*args, "--out", str(d)]), capsys)
+    line = one_line(biodream_here(*args, "--out", str(d)))
     assert "NaN" in line and "checkpoint" in line
     # the agent starts learning at game 3 and its W overflows there: games 0-2 are kept
     assert _games_done(d) == 2 and _rows(d) == 3 * B
@@ -241,16 +241,16 @@ def test_diverging_run_stops_with_one_line_and_keeps_its_good_checkpoint(tmp_pat
 # --------------------------------------------------------------------------- bad input
 
 
-def test_resume_of_a_directory_that_holds_no_run(tmp_path, capsys):
+def test_resume_of_a_directory_that_holds_no_run(tmp_path):
     (tmp_path / "empty").mkdir()
-    line = main_error(cli.main(["train", "--resume", str(tmp_path / "empty")]), capsys)
+    line = one_line(biodream_here("train", "--resume", str(tmp_path / "empty")))
     assert "not a run directory" in line
-    line = main_error(cli.main(["train", "--resume", str(tmp_path / "missing")]), capsys)
+    line = one_line(biodream_here("train", "--resume", str(tmp_path / "missing")))
     assert "not a run directory" in line
 
 
-def test_unknown_panel(tmp_path, capsys):
-    line = main_error(cli.main(["reproduce", "fig9z", "--out", str(tmp_path / "x")]), capsys)
+def test_unknown_panel(tmp_path):
+    line = one_line(biodream_here("reproduce", "fig9z", "--out", str(tmp_path / "x")))
     assert "unknown panel" in line and "fig2c" in line
     assert not (tmp_path / "x").exists()
 
@@ -266,8 +266,10 @@ def test_unknown_panel(tmp_path, capsys):
         (["--set", "agent.N=true"], "agent.N"),
     ],
 )
-def test_bad_world_option_or_number_leaves_no_run_behind(tmp_path, capsys, args, needle):
+def test_bad_world_option_or_number_leaves_no_run_behind(tmp_path, args, needle):
     out = tmp_path / "x"
-    code = cli.main(["train", "--preset", "debug", "--games", "1", "--out", str(out), *args])
-    assert needle in main_error(code, capsys)
+    line = one_line(
+        biodream_here("train", "--preset", "debug", "--games", "1", "--out", out, *args)
+    )
+    assert needle in line
     assert not out.exists()
