@@ -319,7 +319,9 @@ def plot_sweep(panel: Panel, run_dir: Path) -> list[Path]:
     first = panel.extra.get("first_game", stats.BLOCK)
     grid = panel.extra["grid"]
     rows = sorted({v[0] for v in grid.values()})
-    cols = sorted({v[1] for v in grid.values()})
+    cols = list(dict.fromkeys(v[1] for v in grid.values()))  # named columns: as declared
+    if not any(isinstance(c, str) for c in cols):
+        cols = sorted(cols)
     mean = np.full((len(rows), len(cols)), np.nan)
     text = [["" for _ in cols] for _ in rows]
     for label, (r, c) in grid.items():
@@ -339,7 +341,8 @@ def plot_sweep(panel: Panel, run_dir: Path) -> list[Path]:
     for i in range(len(rows)):
         for j in range(len(cols)):
             ax.text(j, i, text[i][j], ha="center", va="center", fontsize=7, color="w")
-    ax.set_xticks(range(len(cols)), [f"{c:g}" for c in cols])
+    ax.set_xticks(range(len(cols)), [c if isinstance(c, str) else f"{c:g}" for c in cols],
+                  fontsize=6 if any(isinstance(c, str) for c in cols) else None)  # fmt: skip
     ax.set_yticks(range(len(rows)), [f"x{r:g}" for r in rows])
     ylab, xlab = panel.extra.get("grid_axes", ["rows", "columns"])
     ax.set_xlabel(xlab)

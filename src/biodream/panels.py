@@ -198,13 +198,18 @@ numbers are those of the same run with a learning model (tests/test_ceiling_pane
 about half the time (docs/results/ceiling-confirm/PROTOCOL.md, "Changes")."""
 
 
-def _learner(factor: float, replays: int) -> list[str]:
+def _lr_sets(factor: float) -> list[str]:
+    """The agent's two Adam learning rates at ``factor`` × the authors preset's."""
     agent = resolve("authors").agent
-    lrs = [] if factor == 1 else [
-        f"agent.lr_W={agent.lr_W * factor!r}", f"agent.lr_R_pi={agent.lr_R_pi * factor!r}"
-    ]  # fmt: skip
+    if factor == 1:
+        return []
+    return [f"agent.lr_W={agent.lr_W * factor!r}", f"agent.lr_R_pi={agent.lr_R_pi * factor!r}"]
+
+
+def _learner(factor: float, replays: int) -> list[str]:
+    """No model use at lr ``factor`` with ``replays`` extra updates per game."""
     replay = [f"phases.replay_updates={replays}"] if replays else []
-    return [_NO_DREAM, *lrs, *replay, _UNUSED_MODEL]
+    return [_NO_DREAM, *_lr_sets(factor), *replay, _UNUSED_MODEL]
 
 
 _SWEEP_GRID = {f"lr x{f:g}, {n} replays": (f, n) for f in LR_FACTORS for n in REPLAYS}
@@ -373,6 +378,53 @@ def ceiling_confirmation(
         plot="study",
         paper=False,
         extra={"control": pairs, "first_game": 50, "threshold": -0.5},
+    )
+
+
+FAIR_FAMILIES = ("no model", "learned dreams", "ceiling")
+"""The fair screening's three families, each over the agent's Adam learning rate
+(docs/results/fair-screening/PROTOCOL.md): no model use with replay updates, the learned
+model's branched dreams (10 of 5), and the same dreams in the emulator with the true reward."""
+FAIR_LRS = {
+    "no model": (1.0, 2.0, 4.0, 8.0, 16.0),
+    "learned dreams": (0.5, 1.0, 2.0, 4.0, 8.0),
+    "ceiling": (0.5, 1.0, 2.0, 4.0, 8.0),
+}
+"""Each family's lr factors (× the preset's lr_W and lr_R_pi), the protocol's grid plus the
+extensions its edge rule asked for (PROTOCOL.md, "Edges")."""
+FAIR_REPLAYS = (0, 1, 3)
+"""The no-model family's extra updates per game from the real game's own evidence."""
+
+
+def _fair_cells() -> dict[str, tuple[list[str], list[Any]]]:
+    """Label → (sets, [lr factor, grid column]) of every fair-screening cell."""
+    cells: dict[str, tuple[list[str], list[Any]]] = {}
+    for f in FAIR_LRS["no model"]:
+        for n in FAIR_REPLAYS:
+            column = f"no model, {n} replay{'' if n == 1 else 's'}"
+            cells[f"no model: lr x{f:g}, {n} replays"] = (_learner(f, n), [f, column])
+    dreams = {"learned dreams": _BRANCHED, "ceiling": [*_BRANCHED, _EMU_XI, _EMU_R]}
+    for family, sets in dreams.items():
+        for f in FAIR_LRS[family]:
+            cells[f"{family}: lr x{f:g}"] = ([*sets, *_lr_sets(f)], [f, family])
+    return cells
+
+
+def fair_screening() -> Panel:
+    """The fair screening (docs/results/fair-screening/PROTOCOL.md): realizations 0-9 x 1000
+    games of the three families of :data:`FAIR_FAMILIES` over :data:`FAIR_LRS`; the
+    figure is the grid of mean AUCs from game 50, the families side by side."""
+    cells = _fair_cells()
+    return _study(
+        "fair-screening",
+        "Fair screening: the agent's Adam lr tuned alike for no model use, the learned "
+        "model's dreams and the ceiling (Pong RAM, 1000 games)",
+        "- (this project: the best cell of each family is confirmed on fresh realizations)",
+        {label: sets for label, (sets, _) in cells.items()},
+        control="no model: lr x1, 0 replays",
+        plot="sweep",
+        grid={label: cell for label, (_, cell) in cells.items()},
+        grid_axes=["agent Adam lr (x preset)", "family"],
     )
 
 
@@ -575,6 +627,7 @@ PANELS: dict[str, Panel] = {
             grid={label: list(v) for label, v in _SWEEP_GRID.items()},
             grid_axes=["agent Adam lr (x preset)", "replay updates per game"],
         ),
+        fair_screening(),
         dynapse_confirmation(DYNAPSE_LR),  # docs/results/dynapse-confirm/PROTOCOL.md
         ceiling_confirmation(  # the screening's choices, docs/results/ceiling-confirm
             (CEILING_BEST, _CEILING[CEILING_BEST]), (LEARNER_BEST, _SWEEP[LEARNER_BEST])
