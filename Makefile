@@ -3,18 +3,26 @@ PY     ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+LOCK   := requirements/dev.lock
+# torch is pinned by version, not in the lock: the CPU build where this machine has one
+# (a local wheel), else the default build (tools/lock.py says why)
+TORCH  := 2.13.0
+PIP    := 26.3.1
 
-.PHONY: setup run test lint bench clean
+.PHONY: setup run test lint lock bench clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	# the CPU build of torch where this machine has it (a local wheel), else the default one
-	$(BIN)/pip install -q "torch==2.13.0" || $(BIN)/pip install -q "torch>=2.1"
-	$(BIN)/pip install -q -e ".[dev]"
+	$(BIN)/pip install -q "pip==$(PIP)"
+	$(BIN)/pip install -q "torch==$(TORCH)"
+	# every other package exactly as locked, checked against the lock's hashes
+	$(BIN)/pip install -q --require-hashes --no-deps -r $(LOCK)
+	$(BIN)/pip install -q --no-deps --no-build-isolation -e .
+	$(BIN)/pip check
+	$(BIN)/python tools/lock.py --check
 	touch $(STAMP)
 
-setup: $(STAMP)  ## create .venv with biodream and its test tools
+setup: $(STAMP)  ## create .venv with biodream and its test tools, as locked
 
 # the setting that learns soonest on Pong from RAM (docs/results.md, panel dream-readouts):
 # population-coded inputs, fixed recurrent weights, one dream per game
@@ -45,6 +53,10 @@ lint: $(STAMP)   ## ruff (check, format) and mypy (settings in pyproject.toml)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
+
+lock: $(STAMP)   ## resolve pyproject.toml's dependencies again and write $(LOCK)
+	$(BIN)/python tools/lock.py
+	@echo "biodream: now run 'make setup' (it reinstalls from the new lock) and 'make test'"
 
 bench: $(STAMP)
 	$(BIN)/biodream bench

@@ -328,8 +328,9 @@ def imagine(system, hooks: Variants, xi, ev, u: Uniforms, rec=None, dreaming=Fal
     ret = torch.zeros(system.B, dtype=system.dtype, device=system.device)
     traj = [xi]
     for k in range(n):
-        for rule in rules:
-            live = rule(xi, live)
+        if live is not None:  # there are rules: each narrows the live realizations
+            for rule in rules:
+                live = rule(xi, live)
         if dreaming and ph.dream_reset_eligibility:
             _reset_e(system)
         xi_in = system.xi_in(xi)
