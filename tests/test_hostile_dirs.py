@@ -749,3 +749,84 @@ def test_a_bad_sweep_grid_leaves_nothing_behind(tmp_path, grid, needle):
     (out / "notes.txt").write_text("mine\n")
     one_line(biodream_here(*SWEEP, "--grid", grid, "--out", out))
     assert [p.name for p in out.iterdir()] == ["notes.txt"]
+
+
+# ------------------------------------------------------------------ refusals leave no trace
+
+
+def _tree(root: Path) -> dict[str, bytes | None]:
+    """Every path under ``root`` with its bytes (None for a folder)."""
+    return {
+        str(p.relative_to(root)): None if p.is_dir() else p.read_bytes()
+        for p in sorted(root.rglob("*"))
+    }
+
+
+def test_a_refused_reproduce_leaves_the_panel_folder_as_it_found_it(tmp_path, finished):
+    """A panel folder whose condition holds a run of another config is refused, and no
+    lock file (nor anything else) is left behind."""
+    out = tmp_path / "fig2c"
+    shutil.copytree(finished, out / "no-dreaming")
+    before = _tree(tmp_path)
+    line = one_line(biodream_here("reproduce", "fig2c", "-B", 3, "--games", 6, "--preset",
+                                  "debug", "--no-progress", "--out", out))  # fmt: skip
+    assert "holds a run with another config" in line
+    assert _tree(tmp_path) == before
+
+
+def test_a_refused_sweep_makes_no_folder(tmp_path):
+    """A grid value too long for a folder name is refused, and the sweep's --out (with its
+    lock file) is not left behind."""
+    out = tmp_path / "new" / "sweep"
+    value = "1." + "0" * 300
+    p = biodream_here("sweep", "--preset", "debug", "--no-progress", "--games", 2, "-B", 1,
+                      "--grid", f"agent.c_y={value}", "--out", out)  # fmt: skip
+    one_line(p)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_status_does_not_wait_on_a_fifo_metrics_csv(tmp_path, finished):
+    """`reproduce --status` reads metrics.csv through the bounded, non-blocking reader: a
+    FIFO there is shown, never waited on."""
+    out = tmp_path / "fig2c"
+    shutil.copytree(finished, out / "dreaming")
+    (out / "dreaming" / "metrics.csv").unlink()
+    os.mkfifo(out / "dreaming" / "metrics.csv")
+    p = biodream("reproduce", "fig2c", "--status", "--out", out, timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert "dreaming" in p.stdout
+
+
+def test_bench_trend_refuses_a_timing_json_of_random_bytes(done):
+    """Random bytes in timing.json get the one line every other damaged timing file gets."""
+    junk = bytes(np.random.default_rng(0).integers(0, 256, 3000, dtype=np.uint8))
+    (done / "timing.json").write_bytes(junk)
+    line = one_line(biodream_here("bench", "--trend", done, "--games", 1))
+    assert "timing.json: damaged" in line and "the run itself is untouched" in line
+    assert (done / "timing.json").read_bytes() == junk
+
+
+def test_a_record_with_one_huge_member_is_refused_before_it_is_read(tmp_path, finished):
+    """A small npz whose one member inflates past the one-array limit (a zip bomb) is
+    refused from its headers, before anything of that size is allocated."""
+    import zipfile
+
+    from biodream.safe_io import RECORD_MEMBER_LIMIT
+
+    out = tmp_path / "fig1c"
+    shutil.copytree(finished, out / "awake")
+    npz = out / "awake" / "records" / "game_1.npz"
+    n = RECORD_MEMBER_LIMIT + 2**20
+    header = np.lib.format.header_data_from_array_1_0(np.zeros(1, np.uint8))
+    header["shape"] = (n,)
+    with (
+        zipfile.ZipFile(npz, "w", zipfile.ZIP_DEFLATED) as z,
+        z.open("frame.npy", "w", force_zip64=True) as m,
+    ):
+        np.lib.format.write_array_header_1_0(m, header)
+        zeros = bytes(2**24)
+        for _ in range(n // len(zeros) + 1):
+            m.write(zeros)
+    assert npz.stat().st_size < 2**21
+    line = one_line(biodream_here("figure", "fig1c", out))
+    assert "limit for one array" in line

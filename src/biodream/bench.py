@@ -283,13 +283,13 @@ def live_trend(run_dir: Path) -> list[tuple[int, int, float]]:
     object, a block that is not ``[first game, games, seconds, ...]`` of numbers, a
     non-finite or negative time) is a one-line :class:`RunError`: never shown as an older
     run's missing times, never a traceback."""
-    from .safe_io import RunError, read_text
+    from .safe_io import RunError, read_bytes
 
     path = Path(run_dir) / "timing.json"
     if not os.path.lexists(path):
         return []
     try:
-        data = json.loads(read_text(path))
+        data = json.loads(read_bytes(path).decode("utf-8"))  # not UTF-8: damaged as well
         if not isinstance(data, dict):
             raise ValueError("not a JSON object")
         blocks = data.get("blocks", [])

@@ -36,7 +36,14 @@ from biodream.runs import (
     run_finished,
     run_recorded,
 )
-from biodream.safe_io import ensure_dir, hold_lock, is_regular, read_text, write_text
+from biodream.safe_io import (
+    ensure_dir,
+    is_regular,
+    locked_folder,
+    open_regular,
+    read_text,
+    write_text,
+)
 from biodream.scheduling import (
     copy_run,
     execute_tasks,
@@ -273,13 +280,13 @@ PANEL_LOCK = ".reproduce.lock"
 """The lock file of a panel folder (see :func:`lock_panel`)."""
 
 
-def lock_panel(out: Path) -> AbstractContextManager[None]:
+def lock_panel(out: Path) -> AbstractContextManager[Path]:
     """Hold ``out/.reproduce.lock`` (``out`` created if missing) while ``reproduce`` runs a
     panel there: a second ``reproduce`` of the same folder is refused in one line, instead
     of splitting the panel's conditions between the two. Freed when the process dies."""
-    ensure_dir(out)
-    return hold_lock(
-        out / PANEL_LOCK,
+    return locked_folder(
+        out,
+        PANEL_LOCK,
         f"{out}: another `biodream reproduce` is running on this panel folder; "
         "wait for it to end (or see --status)",
     )
@@ -354,13 +361,15 @@ def games_recorded(run_dir: Path) -> int:
     """Games that every realization of ``run_dir`` has in its metrics.csv (0: none or
     unreadable): what a run copied without its checkpoint (committed data) has done."""
     import csv
+    import io
 
-    try:
-        with open(Path(run_dir) / "metrics.csv", newline="") as f:
+    try:  # a regular file of bounded size only: a FIFO there is refused, never waited on
+        with open_regular(Path(run_dir) / "metrics.csv") as raw:
+            f = io.TextIOWrapper(raw, encoding="utf-8", newline="")
             games: dict[str, set[str]] = {}
             for row in csv.DictReader(f):
                 games.setdefault(row["realization"], set()).add(row["game"])
-    except (OSError, UnicodeDecodeError, KeyError, csv.Error):
+    except (OSError, UnicodeDecodeError, KeyError, csv.Error, RunError):
         return 0
     return min((len(g) for g in games.values()), default=0)
 

@@ -176,31 +176,76 @@ def hold_lock(path: Path | str, busy: str) -> Iterator[None]:
     missing, never through a link) while the block runs; the holder's pid is written in
     it. Another process holding it: a :class:`RunError` ``busy`` (with that pid). The
     kernel frees the lock when the holder dies, so a killed process never blocks the next
-    one."""
+    one. A lock file this call created is removed when the block ends (still held, and a
+    waiter that locked the removed file tries again), so the folder is left as found."""
     path = Path(path)
     flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
-    try:
-        fd = os.open(path, flags, 0o644)
-    except OSError as err:
-        if os.path.islink(path):
-            raise RunError(f"{path}: a link, not a lock file; refused (remove it)") from None
-        if os.path.isdir(path):
-            raise RunError(f"{path}: a folder where a lock file belongs; refused") from None
-        raise err
-    try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise RunError(f"{path}: not a regular file; refused (remove it)")
+    while True:
+        created = not os.path.lexists(path)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
-            who = f" (pid {holder})" if holder.isdigit() else ""
-            raise RunError(busy + who) from None
+            fd = os.open(path, flags, 0o644)
+        except OSError as err:
+            if os.path.islink(path):
+                raise RunError(f"{path}: a link, not a lock file; refused (remove it)") from None
+            if os.path.isdir(path):
+                raise RunError(f"{path}: a folder where a lock file belongs; refused") from None
+            raise err
+        try:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                raise RunError(f"{path}: not a regular file; refused (remove it)")
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
+                who = f" (pid {holder})" if holder.isdigit() else ""
+                raise RunError(busy + who) from None
+        except BaseException:
+            os.close(fd)
+            raise
+        if _same_file(path, fd):
+            break
+        os.close(fd)  # its holder removed it before we locked it: lock the new one
+    try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield
     finally:
+        if created and _same_file(path, fd):
+            os.unlink(path)  # still held: nobody else locks this file from now on
         os.close(fd)  # closing gives the lock back
+
+
+def _same_file(path: Path, fd: int) -> bool:
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return False
+    own = os.fstat(fd)
+    return (st.st_dev, st.st_ino) == (own.st_dev, own.st_ino)
+
+
+@contextmanager
+def locked_folder(folder: Path | str, lock_name: str, busy: str) -> Iterator[Path]:
+    """Make ``folder`` (and the missing folders above it) and hold its lock file
+    ``lock_name`` (:func:`hold_lock`) while the block runs. If the block raises (a
+    refusal), the folders this call made are removed again where they are still empty, so
+    a refused command leaves the disk as it found it; what a run wrote is never removed."""
+    folder = Path(folder)
+    made, cur = [], Path(os.path.abspath(folder))
+    while not os.path.lexists(cur):
+        made.append(cur)
+        cur = cur.parent
+    ensure_dir(folder)
+    try:
+        with hold_lock(folder / lock_name, busy):
+            yield folder
+    except BaseException:
+        for d in made:  # the innermost first
+            try:
+                os.rmdir(d)
+            except OSError:
+                break  # not empty: what is in it stays
+        raise
 
 
 # ----------------------------------------------------------------------------- reads
@@ -265,12 +310,19 @@ def memory_limit() -> int:
         return 64 * 2**30
 
 
-def load_npz(path: Path | str, limit: int | None = None) -> dict[str, Any]:
+RECORD_MEMBER_LIMIT = 256 * MiB
+"""Largest array of a record read: a recorded game's frames at Boxing's longest
+(about 1,800 steps of 210 x 160 x 3 bytes) are 181 MiB."""
+
+
+def load_npz(
+    path: Path | str, limit: int | None = None, member_limit: int = RECORD_MEMBER_LIMIT
+) -> dict[str, Any]:
     """The arrays of an npz record, checked before anything is allocated: a regular file;
-    every member a numeric ``.npy`` whose header's size fits the member (and the member
-    what its compressed bytes can hold); all of them together at most ``limit`` bytes
-    (default :func:`memory_limit`). A damaged or oversized file is a :class:`RunError`
-    naming it and the limit."""
+    every member a numeric ``.npy`` of at most ``member_limit`` bytes whose header's size
+    fits the member (and the member what its compressed bytes can hold); all of them
+    together at most ``limit`` bytes (default :func:`memory_limit`). A damaged or
+    oversized file is a :class:`RunError` naming it and the limit."""
     import zipfile
     import zlib
 
@@ -286,6 +338,11 @@ def load_npz(path: Path | str, limit: int | None = None) -> dict[str, Any]:
                     raise RunError(f"{path}: member {info.filename!r} is not an array")
                 if info.file_size > max(info.compress_size, 1) * DEFLATE_RATIO + 4096:
                     raise RunError(f"{path}: member {info.filename!r} claims an impossible size")
+                if info.file_size > member_limit + 4096:  # the array and its header
+                    raise RunError(
+                        f"{path}: member {info.filename!r} of {info.file_size / MiB:.0f} MiB, "
+                        f"more than the {member_limit / MiB:.0f} MiB limit for one array; refused"
+                    )
                 with z.open(info) as m:
                     version = np.lib.format.read_magic(m)
                     if version == (1, 0):
@@ -296,7 +353,7 @@ def load_npz(path: Path | str, limit: int | None = None) -> dict[str, Any]:
                         raise RunError(f"{path}: member {info.filename!r} holds objects")
                     nbytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
                     total += nbytes
-                    if nbytes > info.file_size or total > limit:
+                    if nbytes > info.file_size or nbytes > member_limit or total > limit:
                         raise RunError(
                             f"{path}: arrays of {total / MiB:.0f} MiB, more than the member "
                             f"holds or the {limit / MiB:.0f} MiB limit; refused"

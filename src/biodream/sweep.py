@@ -23,7 +23,7 @@ from typing import Any
 from biodream import parallel, stats
 from biodream.config import Config, ConfigError, known_keys, resolve
 from biodream.panels import ExperimentError
-from biodream.safe_io import RunError, ensure_dir, hold_lock, write_text
+from biodream.safe_io import RunError, locked_folder, write_text
 from biodream.scheduling import plan_tasks
 
 
@@ -152,9 +152,8 @@ def run_sweep(
     configs = sweep_configs(grid, preset, overrides, **fields)
     for point, cfg in configs.items():  # every point checked before any folder is made
         check_config(cfg, f"grid point {point.name}: " if point.overrides else "")
-    ensure_dir(out)
     busy = f"{out}: another `biodream sweep` is running on this folder; wait for it to end"
-    with hold_lock(out / SWEEP_LOCK, busy):  # two sweeps would split the points
+    with locked_folder(out, SWEEP_LOCK, busy):  # two sweeps would split the points
         by_name = {p.name: cfg for p, cfg in configs.items()}
         tasks, skipped = plan_tasks(by_name, {name: out / name for name in by_name}, jobs)
         if progress:
