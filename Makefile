@@ -9,7 +9,7 @@ LOCK   := requirements/dev.lock
 TORCH  := 2.13.0
 PIP    := 26.3.1
 
-.PHONY: setup run test lint lock bench clean
+.PHONY: setup run test lint docs lock bench clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PY) -m venv $(VENV)
@@ -54,6 +54,9 @@ lint: $(STAMP)   ## ruff (check, format) and mypy (settings in pyproject.toml)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+docs: $(STAMP)   ## the documentation site (mkdocs.yml) into site/, strict: a broken link fails
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
+
 lock: $(STAMP)   ## resolve pyproject.toml's dependencies again and write $(LOCK)
 	$(BIN)/python tools/lock.py
 	@echo "biodream: now run 'make setup' (it reinstalls from the new lock) and 'make test'"
@@ -62,4 +65,4 @@ bench: $(STAMP)
 	$(BIN)/biodream bench
 
 clean:
-	rm -rf $(VENV) runs/main
+	rm -rf $(VENV) runs/main site
