@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import re
 import textwrap
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +25,7 @@ DIRECTIVE = re.compile(r"^::: ([\w.]+)[ \t]*\n((?:[ \t]+.*\n|[ \t]*\n)*)", re.MU
 ROOT = Path(__file__).resolve().parents[2]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _package(name: str, search_path: str) -> Any:
     import griffe
 
@@ -81,7 +81,5 @@ def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
     if page.file.src_uri.startswith("reference/"):
         for path, members in directives(markdown):
             for name in missing(path, members):
-                log.warning(
-                    "%s: %s is documented but has no docstring", page.file.src_uri, name
-                )
+                log.warning("%s: %s is documented but has no docstring", page.file.src_uri, name)
     return markdown
