@@ -60,10 +60,122 @@ def test_each_summary_row_links_to_a_section():
 
 def test_the_readmes_result_numbers_are_in_results():
     readme = (ROOT / "README.md").read_text()
-    part = readme[readme.index("## Results and speed") :]
-    part = part[: part.index("`docs/performance.md`")]
+    part = readme[readme.index("## Results") :]
+    part = part[: part.index("## Where to go next")]
     numbers = re.findall(r"[-+]?\d+\.\d+", part)
     assert len(numbers) >= 5
     results = RESULTS.read_text()
     missing = [n for n in numbers if n not in results]
     assert not missing, f"README quotes numbers results.md does not hold: {missing}"
+
+
+def committed_numbers() -> str:
+    """results.md and every report, table and protocol committed under docs/results/."""
+    files = [RESULTS, *sorted((ROOT / "docs" / "results").rglob("*.txt"))]
+    files += sorted((ROOT / "docs" / "results").rglob("*.md"))
+    return "\n".join(f.read_text(errors="replace") for f in files)
+
+
+def test_every_number_of_the_findings_is_in_a_committed_file():
+    """The findings copy their numbers; they never compute one (issue: the front door)."""
+    have = committed_numbers()
+    pages = [*sorted((ROOT / "docs" / "findings").glob("*.md")), ROOT / "docs" / "index.md"]
+    for page in pages:
+        text = re.sub(r"https?://\S+|arXiv:\S+", "", page.read_text())  # not results
+        numbers = set(re.findall(r"(?<![\w.])[-+]?\d+\.\d+(?:e-\d+)?", text))
+        missing = sorted(n for n in numbers if n not in have and n.lstrip("+") not in have)
+        assert not missing, f"{page.name} quotes numbers no committed file holds: {missing}"
+
+
+def test_the_findings_link_their_sections_of_results():
+    have = anchors(RESULTS)
+    for page in sorted((ROOT / "docs" / "findings").glob("*.md")):
+        text = page.read_text()
+        targets = re.findall(r"\(\.\./results\.md#([^)\s]+)\)", text)
+        assert len(targets) >= 3, page.name
+        assert not [a for a in targets if a not in have], page.name
+        assert len(re.findall(r"!\[[^\]]*\]\(\.\./results/[^)]+\.png\)", text)) >= 1, page.name
+
+
+def test_user_pages_cite_the_model_page_not_the_spec():
+    """SPEC is not public: a "SPEC §N" on a page a user reads must be the model page's §N,
+    so the front-door pages link the section instead of naming SPEC."""
+    pages = [ROOT / "README.md", *(ROOT / "docs" / p for p in (
+        "index.md", "getting-started.md", "glossary.md"))]  # fmt: skip
+    pages += sorted((ROOT / "docs" / "tutorials").glob("*.md"))
+    pages += sorted((ROOT / "docs" / "findings").glob("*.md"))
+    for page in pages:
+        assert not re.search(r"SPEC §\d", page.read_text()), page.name
+    model = (ROOT / "docs" / "model.md").read_text()
+    for section in ("§1", "§2", "§3", "§4", "§5", "§6", "§6a", "§6b", "§7", "§8"):
+        assert re.search(rf"^#+ {section} ", model, re.MULTILINE), section
+
+
+def test_every_spec_section_the_code_cites_is_on_the_model_page():
+    cited = set()
+    for f in (ROOT / "src").rglob("*.py"):
+        cited |= set(re.findall(r"SPEC §(\d+[a-z]?)", f.read_text()))
+    model = (ROOT / "docs" / "model.md").read_text()
+    have = set(re.findall(r"^#+ §(\d+[a-z]?) ", model, re.MULTILINE))
+    assert cited and cited <= have, sorted(cited - have)
+
+
+def _hooks():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("hooks", ROOT / "docs/reference/hooks.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_docs_hook_finds_a_missing_docstring(tmp_path):
+    pkg = tmp_path / "toypkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(
+        '"""A toy."""\n\n\ndef documented():\n    """Yes."""\n\n\ndef bare():\n    pass\n\n\n'
+        'class Thing:\n    """A thing."""\n\n    def method(self):\n        pass\n'
+    )
+    hooks = _hooks()
+    assert hooks.missing("toypkg", None, tmp_path) == ["toypkg.bare"]
+    assert hooks.missing("toypkg.Thing", None, tmp_path) == ["toypkg.Thing.method"]
+    assert hooks.missing("toypkg.Thing", False, tmp_path) == []
+    assert hooks.missing("toypkg", ["documented", "gone"], tmp_path) == ["toypkg.gone (not found)"]
+    page = "# x\n\n::: toypkg.Thing\n    options:\n      members: [method]\n\ntext\n"
+    assert hooks.directives(page) == [("toypkg.Thing", ["method"])]
+
+
+def test_every_name_the_api_reference_documents_has_a_docstring():
+    hooks = _hooks()
+    pages = sorted((ROOT / "docs" / "reference").glob("*.md"))
+    found = [hooks.directives(p.read_text()) for p in pages]
+    documented = [d for ds in found for d in ds]
+    names = {path for path, _ in documented}
+    for name in ("resolve", "Config", "train", "load_run", "Run", "load_metrics", "plot_run",
+                 "DreamEnv"):  # fmt: skip
+        assert any(n.endswith("." + name) for n in names), name
+    assert "biodream.stats" in names
+    missing = [m for path, members in documented for m in hooks.missing(path, members)]
+    assert not missing, missing
+
+
+def test_the_strict_build_fails_on_a_broken_link(tmp_path):
+    import shutil
+    import subprocess
+    import sys
+
+    mkdocs = shutil.which("mkdocs", path=str(Path(sys.executable).parent))
+    if mkdocs is None:
+        import pytest
+
+        pytest.skip("mkdocs is not installed (the dev extra)")
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "index.md").write_text("# Home\n\n[gone](nowhere.md)\n")
+    config = (ROOT / "mkdocs.yml").read_text()
+    keep = config[config.index("validation:") : config.index("hooks:")]
+    (tmp_path / "mkdocs.yml").write_text(f"site_name: t\nstrict: true\n{keep}")
+    p = subprocess.run([mkdocs, "build", "--strict"], cwd=tmp_path,
+                       capture_output=True, text=True, env={**__import__("os").environ,
+                       "NO_MKDOCS_2_WARNING": "1"})  # fmt: skip
+    assert p.returncode != 0 and "nowhere.md" in p.stdout + p.stderr
