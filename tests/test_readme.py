@@ -2,7 +2,8 @@
 run as written, and every relative link lands on a file of the repository.
 
 The quick starts are run with smaller sizes swapped in (QUICK_SIZES): the `debug` preset
-and 4 games, so that they take seconds; everything else is the README's text.
+and 4 games (and one training process for `reproduce`), so that they take seconds;
+everything else is the README's text.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ QUICK_SIZES = {
     "python": [('"authors"', '"debug"'), ("games=500", "games=4"), ("(2, 500)", "(2, 4)")],
     "bash": [
         ("--games 500", "--games 4 --preset debug"),
-        ("--games 100", "--games 4 --preset debug"),
+        ("--games 100", "--games 4 --preset debug -j 1"),
     ],
 }
 """What the test swaps in the README's quick starts: (the README's text, the test's)."""
