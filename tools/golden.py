@@ -6,6 +6,11 @@
 Each case trains a few tiny games (Pong from RAM, and the pixel worlds' cheap paths where
 they exist) and hashes ``metrics.csv`` and ``weights.safetensors``' tensors (not the file:
 its metadata names the code's commit). A refactor that keeps the numbers keeps the hashes.
+
+The hashes are those of one kind of CPU: torch picks its float64 kernels by the CPU's
+vector instructions (``torch.backends.cpu.get_cpu_capability()``: AVX2, AVX512, ...), and
+their sums round differently. The file records the capability it was written with; a check
+on another refuses (exit 2): write the file again at the commit before the change, there.
 """
 
 from __future__ import annotations
@@ -78,6 +83,16 @@ def _digest_run(d: Path) -> dict[str, str]:
     }
 
 
+CAPABILITY = "cpu_capability"
+"""The key of golden.json that says on which kind of CPU its hashes were made."""
+
+
+def cpu_capability() -> str:
+    import torch
+
+    return str(torch.backends.cpu.get_cpu_capability())
+
+
 def run_cases(names: list[str]) -> dict[str, dict[str, str]]:
     from biodream.config import resolve
     from biodream.training import train
@@ -109,11 +124,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", nargs="*", default=None, help="a subset of the cases")
     a = p.parse_args(argv)
     names = a.only or list(CASES)
+    here = cpu_capability()
+    if a.check:
+        want = json.loads(a.check.read_text())
+        written = want.pop(CAPABILITY, None)
+        if written != here:
+            print(
+                f"{a.check} was written on a CPU of capability {written}, this one is {here}: "
+                "write it again at the commit before the change (--write) and check that"
+            )
+            return 2
     got = run_cases(names)
     if a.write:
-        a.write.write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")
+        record = {CAPABILITY: here, **got}
+        a.write.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
         return 0
-    want = json.loads(a.check.read_text())
     bad = [n for n in names if want.get(n) != got[n]]
     for n in bad:
         print(f"DIFFERENT: {n}")
