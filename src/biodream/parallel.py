@@ -14,11 +14,15 @@ Backends:
   (``"auto"``: the one this machine belongs to) or on a new local Ray instance with
   ``jobs`` CPUs when ``address`` is None. Every node needs the same biodream installed
   and must see the run directories at the same (absolute) path: a shared filesystem. A
-  task whose node dies is retried, and resumes from the run's last checkpoint.
+  task whose node dies is retried, and resumes from the run's last checkpoint. A task
+  whose run is still held by a task of a dead driver (which Ray may leave running for
+  tens of seconds: a ``ray://`` client's, or one whose node was lost) waits for it
+  (:data:`RAY_LOCK_WAIT`), so ``reproduce`` run again at once resumes instead of refusing.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import select
@@ -157,10 +161,52 @@ def process_alive(pid: int) -> bool:
     return True
 
 
-def train_from_json(cfg_json: str, out_dir: str, log_dir: str | None = None) -> str:
-    """What a worker process or a Ray task runs: JSON in, the run directory out."""
+RAY_LOCK_WAIT = 120.0
+"""Seconds a Ray task waits for its run directory's lock (:func:`biodream.runs.lock_run`)
+held by another process, before its training refuses in one line: what Ray may take to end
+the tasks of a driver that died (a ``ray://`` client's reconnect grace period is 30 s; a
+lost node's tasks, until its death is noticed), which would otherwise make ``reproduce``
+run again at once fail on the very runs it resumes."""
+
+
+def wait_unlocked(run_dir: Path, timeout: float, poll: float = 0.5) -> bool:
+    """Wait until no process holds ``run_dir/.lock``, for at most ``timeout`` seconds;
+    whether it is free (a run without a lock file is). The lock is only probed, never kept:
+    the training takes it itself."""
+    from biodream.runs import LOCK
+
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            fd = os.open(Path(run_dir) / LOCK, os.O_RDWR | os.O_NOFOLLOW)
+        except FileNotFoundError:
+            return True
+        except OSError:  # a link, not ours to read: lock_run refuses it in one line
+            return True
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            pass
+        except OSError:  # a filesystem without flock: lock_run says so
+            return True
+        finally:
+            os.close(fd)  # frees the probe's lock, if it got it
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(poll)
+
+
+def train_from_json(
+    cfg_json: str, out_dir: str, log_dir: str | None = None, lock_wait: float = 0.0
+) -> str:
+    """What a worker process or a Ray task runs: JSON in, the run directory out.
+    ``lock_wait``: seconds to wait for a run held by another process (:func:`wait_unlocked`)
+    before training (which refuses a run still held)."""
     if _STOPPED["now"]:
         raise KeyboardInterrupt
+    if lock_wait > 0:
+        wait_unlocked(Path(out_dir), lock_wait)
     one_thread()
     cfg = build_config(json.loads(cfg_json))
     logs = Path(log_dir) if log_dir else None
@@ -295,6 +341,10 @@ def connect_ray(address: str | None = None, jobs: int | None = None) -> Any:
     if ray.is_initialized():
         return ray
     kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
+    from .variants import PLUGINS_ENV
+
+    if os.environ.get(PLUGINS_ENV):  # --plugin: the user's variants, in every task too
+        kwargs["runtime_env"] = {"env_vars": {PLUGINS_ENV: os.environ[PLUGINS_ENV]}}
     if address is None and not os.environ.get("RAY_ADDRESS"):
         # a new instance of our own, even where `ray start` runs on this machine
         address = "local"
@@ -343,10 +393,13 @@ def _run_ray(
     started_here = not ray.is_initialized()
     connect_ray(address, jobs=max(1, jobs))
     # a task whose worker or node dies is run again, and resumes from its checkpoint;
-    # an exception raised by the training itself is not retried
+    # an exception raised by the training itself is not retried. A run still held by a
+    # dead driver's task (not ended yet by Ray) is waited for, then resumed.
     remote = ray.remote(num_cpus=1, max_retries=2)(train_from_json)
     refs = {
-        remote.remote(cfg.to_json(), str(d.resolve()), log and str(Path(log).resolve())): d
+        remote.remote(
+            cfg.to_json(), str(d.resolve()), log and str(Path(log).resolve()), RAY_LOCK_WAIT
+        ): d
         for (cfg, d), log in zip(tasks, logs, strict=True)
     }
     pending = list(refs)
