@@ -34,7 +34,7 @@ def trained(tmp_path_factory):
 
 def test_every_example_is_tested_and_says_what_it_shows():
     tested = {"train_and_plot.py", "ppo_in_dream.py", "gym_make_dream.py", "nir_roundtrip.py",
-              "boxing.py"}  # fmt: skip
+              "boxing.py", "my_variant.py"}  # fmt: skip
     assert {p.name for p in EXAMPLES.glob("*.py")} == tested
     for p in EXAMPLES.glob("*.py"):
         doc = p.read_text().split('"""')[1]

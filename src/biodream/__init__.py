@@ -8,6 +8,8 @@ The names a notebook needs (docs/api.md)::
     run = biodream.train(cfg, "runs/nb")
     run.metrics.reward, run.plot(), run.dream_env(0)
     biodream.load_run("runs/main")
+    biodream.register_variant("mine", make, defaults)   # a variant of your own
+
 
 They are imported on first use, so ``import biodream`` stays cheap. Importing biodream
 also registers its world model with Gymnasium as ``biodream/Dream-v0``
@@ -34,6 +36,8 @@ _EXPORTS = {
     "load_metrics": "biodream.stats",
     "plot_run": "biodream.figures",
     "DreamEnv": "biodream.interop.dream_env",
+    "Variant": "biodream.hooks",
+    "register_variant": "biodream.variants",
 }
 """Exported name → the module that defines it (imported when the name is first used)."""
 

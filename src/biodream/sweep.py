@@ -67,7 +67,7 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[str]]:
         key = key.strip()
         if not eq or not key:
             raise ConfigError(f"--grid {item!r}: expected key=v1,v2,..., e.g. agent.c_y=3,5")
-        if key not in valid and not key.startswith("world_options."):
+        if key not in valid and not key.startswith(("world_options.", "variants.")):
             raise ConfigError(f"--grid {key}: unknown parameter (see `biodream params`)")
         if key in grid:
             raise ConfigError(f"--grid {key}: given twice (put all its values in one --grid)")

@@ -220,7 +220,9 @@ def train(
 
 
 def check_plan(cfg: Config) -> None:
-    """Refuse up front a run with no game, or ``--record`` of a game it never plays."""
+    """Refuse up front a run with no game, ``--record`` of a game it never plays, or a
+    variant of the user's that is not registered (or given an unknown option)."""
+    variants.check(cfg)
     if cfg.games < 1:
         raise RunError("nothing to train: games is 0 (give --games 1 or more)")
     late = [g for g in cfg.record if g >= cfg.games]

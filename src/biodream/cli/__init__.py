@@ -92,6 +92,15 @@ def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
 
     p.add_argument("--version", action="version", version=f"biodream {__version__}")
+    p.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="a .py file (or module name) of your own that registers variants "
+        "(biodream.register_variant); imported before the command runs, and by its workers "
+        "(repeat for several)",
+    )
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
     for _, module in _COMMANDS:
@@ -148,11 +157,24 @@ def _check_paths(a: argparse.Namespace) -> None:
         raise UserError(f"--out {a.out}: a file, not a folder")
 
 
+def _load_plugins(plugins: list[str]) -> None:
+    """``--plugin``: imported here, and named in the environment that workers inherit."""
+    if not plugins:
+        return
+    from ..variants import PLUGINS_ENV, load_plugins
+
+    names = [str(Path(p).resolve()) if p.endswith(".py") else p for p in plugins]
+    inherited = [s for s in os.environ.get(PLUGINS_ENV, "").split(os.pathsep) if s]
+    load_plugins(os.pathsep.join(names))
+    os.environ[PLUGINS_ENV] = os.pathsep.join(dict.fromkeys(inherited + names))
+
+
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("PYTHONWARNINGS", "ignore")
     try:
         args = build_parser().parse_args(argv)
         _check_paths(args)
+        _load_plugins(args.plugin)
         return COMMANDS[args.command](args)
     except KeyboardInterrupt:
         _ignore_interrupts()  # a further Ctrl-C must not break the exit (atexit hooks)
