@@ -29,10 +29,7 @@ setup: $(STAMP)  ## create .venv with biodream and its test tools, as locked
 # with the optimizer bookkeeping of SPEC §6 (an update only after an episode with evidence),
 # under which it was measured; with the authors' preset's SPEC §6b bookkeeping the same run
 # learned in one realization of four (README, "Fresh machine")
-MAIN_RUN := --world pong-ram --realizations 4 --games 500 --dreams 1 \
-	--set inputs.code=population --set agent.lr_W=0 --set model.lr_W=0 \
-	--set agent.update_every_episode=false --set agent.start_learn=50 \
-	--set model.zero_diag=true --set phases.reset_noops=0
+MAIN_RUN := --preset main --world pong-ram --realizations 4 --games 500  # biodream.config.MAIN_SETTING
 
 run: $(STAMP)    ## the main job: Pong from RAM with dreaming, 4 x 500 games (a rerun resumes it)
 	@echo "biodream: Pong from RAM, 4 realizations x 500 games, population-coded inputs, fixed"

@@ -6,8 +6,10 @@
 Shows: ``biodream.resolve`` (a validated config: preset, fields, ``--set``-style
 overrides), ``biodream.train`` (the same training as ``biodream train``; a finished run is
 not trained again), the run's metrics as arrays and its ``reward.png``. The default is the
-setting of ``make run`` (Pong from RAM, population-coded inputs, fixed recurrent weights,
-one dream per game), at 2 realizations x 300 games: about 0.13 s of one core per
+setting of ``make run`` (``biodream.config.MAIN_SETTING``, the preset ``main``: Pong from
+RAM, population-coded inputs, fixed recurrent weights, one dream per game, the optimizer
+bookkeeping it was measured with) on the preset given (default ``authors``, which with it
+is ``main``), at 2 realizations x 300 games: about 0.13 s of one core per
 realization-game (1287 s for 10 x 1000 games in docs/results/dream-readouts/
 population-code-fixed-w-dreaming/timing.json), so about 1.5 min on a free core.
 """
@@ -19,9 +21,7 @@ import argparse
 import numpy as np
 
 import biodream
-
-MAKE_RUN = ["inputs.code=population", "agent.lr_W=0", "model.lr_W=0", "phases.n_dreams=1"]
-"""The overrides of ``make run`` (Makefile): the setting that learns soonest on Pong."""
+from biodream.config import MAIN_SETTING  # the setting of `make run`, written once
 
 
 def main() -> None:
@@ -34,7 +34,11 @@ def main() -> None:
     a = ap.parse_args()
 
     cfg = biodream.resolve(
-        a.preset, MAKE_RUN, world=a.world, realizations=a.realizations, games=a.games
+        a.preset,
+        updates=MAIN_SETTING,
+        world=a.world,
+        realizations=a.realizations,
+        games=a.games,
     )
     run = biodream.train(cfg, a.out)  # also draws reward.png
     reward = run.metrics.reward  # (realizations, games)

@@ -296,7 +296,7 @@ def test_reproduce_list_and_figure(tmp_path):
 
 
 def test_help_shows_defaults_once_and_a_zero_default():
-    text = biodream("reproduce", "--help").stdout
+    text = " ".join(biodream("reproduce", "--help").stdout.split())  # as read, not as wrapped
     assert "(default: None)" not in text and "(default: False)" not in text
     assert "(default: the panel's, 10)" in text and "(default: authors)" in text
     assert "which realization (default: 0)" in biodream("dream", "--help").stdout

@@ -345,6 +345,11 @@ class Config(_Strict):
     preset: str = Field("authors", description="the preset this config started from")
     world: str = Field("pong-ram", description="world name (see `biodream worlds`)")
     world_options: dict[str, Any] = Field(default_factory=dict, description="world arguments")
+    variants: dict[str, dict[str, Any]] = Field(
+        default_factory=dict,
+        description="variants of the user's own turned on, name -> options "
+        "(biodream.register_variant; the file that registers them: --plugin FILE)",
+    )
     realizations: int = Field(
         1, ge=1, le=4096, description="B: independent realizations, run as a batch"
     )
@@ -537,6 +542,49 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+MAIN_SETTING: dict[str, Any] = {
+    "inputs": {"code": "population"},
+    "agent": {"lr_W": 0.0, "start_learn": 50, "update_every_episode": False},
+    "model": {"lr_W": 0.0, "zero_diag": True},
+    "phases": {"n_dreams": 1, "reset_noops": 0},
+}
+"""The setting of the main run (``make run``; docs/results.md, panel dream-readouts): the
+one that learns soonest on Pong from RAM. Population-coded inputs, fixed recurrent weights
+(lr_W = 0 in both networks), one dream per game, with the optimizer bookkeeping of SPEC §6
+under which it was measured (learning from game 50, an update only after an episode with
+evidence, W^M without its diagonal, ξ read at the reset). Typed updates on the ``authors``
+preset (``resolve("authors", updates=MAIN_SETTING)``), which is what the preset ``main``
+is: the one place this setting is written (Makefile, examples/train_and_plot.py and
+docs/api.md read it from here)."""
+
+DERIVED_PRESETS: dict[str, tuple[str, dict[str, Any]]] = {"main": ("authors", MAIN_SETTING)}
+"""Presets that are a setting on top of another (name → (base, updates)): a config made
+from one is the base preset with the updates applied, identical to it, so it records the
+base as its ``preset`` (``--preset main`` makes the config of ``--preset authors`` with
+MAIN_SETTING's keys ``--set``)."""
+
+for _name, (_base, _setting) in DERIVED_PRESETS.items():
+    PRESETS[_name] = _merge(PRESETS[_base], _setting)
+PRESET_NOTES["main"] = (
+    "The main run's setting (make run): the authors' preset with population-coded inputs, "
+    "fixed recurrent weights (agent.lr_W = model.lr_W = 0), one dream per game, "
+    "agent.start_learn 50, agent.update_every_episode false, model.zero_diag true, "
+    "phases.reset_noops 0 (biodream.config.MAIN_SETTING). Its config is the authors' "
+    "preset with these keys set, and records preset authors."
+)
+
+
+def preset_base(name: str) -> str:
+    """The preset a config made from preset ``name`` records: its base for a derived
+    preset (``main``: authors), else ``name``."""
+    return DERIVED_PRESETS[name][0] if name in DERIVED_PRESETS else name
+
+
+def preset_updates(name: str | None) -> dict[str, Any]:
+    """What derived preset ``name`` sets on its base (``{}`` for any other preset)."""
+    return DERIVED_PRESETS[name][1] if name in DERIVED_PRESETS else {}
+
+
 def _first_error(err: ValidationError) -> str:
     e = err.errors()[0]
     where = ".".join(str(p) for p in e["loc"]) or "config"
@@ -578,6 +626,36 @@ def known_keys() -> list[str]:
     return _known_keys(Config)
 
 
+def suggest_keys(key: str, valid: set[str] | list[str], n: int = 4) -> list[str]:
+    """The known keys nearest to an unknown ``key``, case-insensitive, at most ``n``: the
+    same key in other case (``model.lr_w``: model.lr_W), else the keys whose last part is
+    the same (``lr_W``: agent.lr_W, model.lr_W), else the keys whose whole name or last
+    part is near it (:func:`difflib.get_close_matches`; ``phases.n_dream``:
+    phases.n_dreams), those of the key's own section first."""
+    import difflib
+
+    by_lower: dict[str, list[str]] = {}
+    for k in sorted(valid):
+        by_lower.setdefault(k.lower(), []).append(k)
+    want = key.strip().lower()
+    last = want.split(".")[-1]
+
+    def ending(part: str) -> list[str]:
+        return [k for k in sorted(valid) if k.split(".")[-1].lower() == part]
+
+    found = by_lower.get(want, []) or ending(last)
+    if not found:
+        for low in difflib.get_close_matches(want, sorted(by_lower), n=n, cutoff=0.8):
+            found += by_lower[low]
+        parts = sorted({k.split(".")[-1].lower() for k in valid})
+        for part in difflib.get_close_matches(last, parts, n=n, cutoff=0.8):
+            found += ending(part)
+    if "." in want:  # agent.lr_r_pi: agent's keys before the model's
+        section = want.split(".")[0] + "."
+        found.sort(key=lambda k: not k.lower().startswith(section))
+    return list(dict.fromkeys(found))[:n]
+
+
 def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     """Apply ``key=value`` overrides with dotted keys (``model.lr_W=0.002``) to a dict."""
     data = json.loads(json.dumps(data))
@@ -587,8 +665,8 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
             raise ConfigError(f"--set {item!r}: expected key=value, e.g. model.lr_W=0.002")
         key, _, text = item.partition("=")
         key = key.strip()
-        if key not in valid and not key.startswith("world_options."):
-            close = [k for k in sorted(valid) if k.split(".")[-1] == key.split(".")[-1]]
+        if key not in valid and not key.startswith(("world_options.", "variants.")):
+            close = suggest_keys(key, valid)
             hint = f" (did you mean {', '.join(close)}?)" if close else " (see `biodream params`)"
             raise ConfigError(f"--set {key}: unknown parameter{hint}")
         node = data
@@ -611,7 +689,26 @@ def resolve(
     never parsed as text."""
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r} (valid: {', '.join(PRESETS)})")
-    return _layered(_merge(PRESETS[preset], {"preset": preset}), overrides, updates, fields)
+    data = _merge(PRESETS[preset], {"preset": preset_base(preset)})
+    cfg = _layered(data, overrides, updates, fields)
+    from .worlds import world_defaults  # the world registry knows which worlds are Atari
+
+    own = {
+        section: {k: v for k, v in keys.items() if not _sets_key(overrides, updates, section, k)}
+        for section, keys in world_defaults(cfg.world).items()
+    }
+    if any(own.values()):
+        cfg = _layered(_merge(data, own), overrides, updates, fields)
+    return cfg
+
+
+def _sets_key(
+    overrides: list[str] | None, updates: dict[str, Any] | None, section: str, key: str
+) -> bool:
+    """Whether ``--set section.key=...`` or ``updates`` give ``section.key``."""
+    if key in (updates or {}).get(section, {}):
+        return True
+    return any(o.partition("=")[0].strip() == f"{section}.{key}" for o in overrides or [])
 
 
 def revise(

@@ -25,7 +25,20 @@ class UserError(Exception):
 
 class Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, no usage dump
-        raise UserError(f"{self.prog}: {message}")
+        """One line, printed by :func:`biodream.cli.main` after "biodream: error: ": the
+        command's name (``train: ...``) where a command's parser refuses, nothing more at
+        the top (no "biodream: error: biodream: ..."); no command at all names them."""
+        command = self.prog.partition(" ")[2]
+        if not command and "required: COMMAND" in message:
+            names = ", ".join(self._subparsers_names())
+            message = f"no command given; one of: {names} (biodream COMMAND --help)"
+        raise UserError(f"{command}: {message}" if command else message)
+
+    def _subparsers_names(self) -> list[str]:
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                return list(action.choices)
+        return []
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -38,6 +51,12 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         if "default" in text or nothing or action.default == argparse.SUPPRESS:
             return text
         return super()._get_help_string(action)
+
+    def _fill_text(self, text, width, indent):
+        """An epilog of examples (its first line ``examples:``) keeps its lines."""
+        if text.startswith("examples:"):
+            return "".join(indent + line for line in text.splitlines(keepends=True))
+        return super()._fill_text(text, width, indent)
 
 
 def formatter(prog):
@@ -184,7 +203,7 @@ def _flag_help(f: ConfigFlag) -> str:
     return text.replace("%", "%%")
 
 
-def add_config_flags(p: argparse.ArgumentParser, *flags: str) -> None:
+def add_config_flags(p, *flags: str) -> None:
     """Add the CONFIG_FLAGS named (all when none are): a value flag's default is None (the
     preset's value stands), a switch's False."""
     for f in [_FLAGS[name] for name in flags] if flags else CONFIG_FLAGS:
@@ -223,7 +242,7 @@ def flag_updates(a: argparse.Namespace, *flags: str) -> dict[str, Any]:
     return out
 
 
-def add_tensorboard_option(p: argparse.ArgumentParser) -> None:
+def add_tensorboard_option(p) -> None:
     p.add_argument(
         "--tensorboard",
         metavar="DIR",
@@ -249,6 +268,13 @@ def tensorboard_dir(a: argparse.Namespace) -> Path | None:
 
 def add_condition_options(p: argparse.ArgumentParser, *, world: bool = True) -> None:
     """Options shared by commands that build a Config."""
+    add_what_options(p, world=world)
+    add_performance_options(p)
+
+
+def add_what_options(p, *, world: bool = True) -> None:
+    """What a config is made of: ``--world``, ``--preset``, ``--set``, ``--seed`` (``p`` a
+    parser or an argument group)."""
     if world:
         p.add_argument(
             "--world", default=None, help="world to play (see `biodream worlds`); default pong-ram"
@@ -268,6 +294,10 @@ def add_condition_options(p: argparse.ArgumentParser, *, world: bool = True) -> 
         "see `biodream params`)",
     )
     add_config_flags(p, "--seed")
+
+
+def add_performance_options(p) -> None:
+    """Where and how fast: ``--device``, ``--dtype``, ``--threads``."""
     p.add_argument("--device", default=None, help="torch device: cpu, cuda, cuda:1")
     add_config_flags(p, "--dtype")
     p.add_argument(

@@ -12,40 +12,67 @@ from .common import (
     SHARED_FLAGS,
     UserError,
     add_config_flags,
-    add_run_options,
+    add_performance_options,
+    add_tensorboard_option,
+    add_what_options,
     check_device,
-    command,
     condition_fields,
     flag_updates,
+    formatter,
     make_config,
     set_threads,
     tensorboard_dir,
 )
 
+EXAMPLES = """\
+examples:
+  biodream train --preset debug --games 20 --out runs/tiny      (a tiny run, seconds)
+  biodream train --preset main -B 4 --games 500 --out runs/main  (the main run, make run)
+  biodream train --world gym:CartPole-v1 --games 50 --tensorboard runs/tb
+  biodream train --resume runs/main                              (continue a stopped run)
+"""
+
 
 def add_parser(sub) -> None:
-    t = command(
-        sub,
+    t = sub.add_parser(
         "train",
-        "train one condition (B realizations as a batch)",
-        "Train one condition and write a run directory: config.json, metrics.csv, "
-        "weights.safetensors, reward.png, records/.",
+        help="train one condition (B realizations as a batch)",
+        description="Train one condition and write a run directory: config.json, "
+        "metrics.csv, weights.safetensors, reward.png, records/.",
+        epilog=EXAMPLES,
+        formatter_class=formatter,
     )
-    add_config_flags(t, *[f.flag for f in CONFIG_FLAGS if f.flag not in SHARED_FLAGS])
-    t.add_argument("--out", default=None, help="run directory (default runs/<world>__<time>)")
-    t.add_argument(
+    what = t.add_argument_group("what to run")
+    add_what_options(what)
+    what.add_argument(
         "--resume",
         metavar="RUN_DIR",
         default=None,
         help="continue the run in RUN_DIR from its last checkpoint",
     )
-    t.add_argument(
+    add_config_flags(t.add_argument_group("size"), "--realizations", "--games")
+    learning = t.add_argument_group("learning, dreaming and planning")
+    add_config_flags(learning, *LEARNING_FLAGS)
+    out = t.add_argument_group("output")
+    out.add_argument("--out", default=None, help="run directory (default runs/<world>__<time>)")
+    add_config_flags(out, "--record", "--checkpoint-every")
+    out.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_tensorboard_option(out)
+    out.add_argument(
         "--trust-pickle",
         action="store_true",
         help="save and load Gymnasium env states that only pickle can hold (loading a "
         "pickle runs its code: only for run directories you made yourself)",
     )
-    add_run_options(t, "no progress bar")
+    add_performance_options(t.add_argument_group("performance"))
+
+
+LEARNING_FLAGS = tuple(
+    f.flag
+    for f in CONFIG_FLAGS
+    if f.flag not in (*SHARED_FLAGS, "--realizations", "--games", "--record", "--checkpoint-every")
+)
+"""The CONFIG_FLAGS of `train --help`'s learning group: every one not in another group."""
 
 
 def _resume_config(a: argparse.Namespace, run_dir: Path) -> C.Config:
@@ -57,11 +84,13 @@ def _resume_config(a: argparse.Namespace, run_dir: Path) -> C.Config:
 
     saved = read_config(run_dir)
     diffs = []
-    if a.preset is not None and a.preset != saved.preset:
+    if a.preset is not None and C.preset_base(a.preset) != saved.preset:
         diffs.append(f"preset: {saved.preset!r} -> {a.preset!r}")
     if a.out is not None and Path(a.out).resolve() != run_dir.resolve():
         diffs.append(f"out: {str(run_dir)!r} -> {a.out!r}")
-    wanted = C.revise(saved, list(a.overrides), flag_updates(a), **condition_fields(a))
+    # a derived preset (main) is its base with keys set: they must be the saved ones too
+    named = C.revise(saved, updates=C.preset_updates(a.preset))
+    wanted = C.revise(named, list(a.overrides), flag_updates(a), **condition_fields(a))
     diffs += config_differences(saved, wanted, SESSION_KEYS)
     if diffs:
         shown = "; ".join(diffs[:4]) + (f"; ... ({len(diffs)} in all)" if len(diffs) > 4 else "")
@@ -93,17 +122,30 @@ def run(a: argparse.Namespace) -> int:
 
         # one folder per run, named as the run directory (as reproduce and sweep name theirs)
         logger = TensorBoardLogger(board / run_dir.resolve().name, cfg, run_dir)
+    from ..api import NoStepWarning
+    from ..worlds.gym_world import user_named
+
+    watch = NoStepWarning(cfg)
+
+    def on_rows(rows: list[dict]) -> None:
+        if logger is not None:
+            logger(rows)
+        watch(rows)
+
     t0 = time.time()
-    path = train(
-        cfg,
-        run_dir,
-        progress=not a.no_progress,
-        resume=bool(a.resume),
-        trust_pickle=a.trust_pickle,
-        on_rows=logger,
-    )
-    if logger is not None:
-        logger.close()
+    try:
+        with user_named(cfg.world if _names_world(a, cfg) else None):
+            path = train(
+                cfg,
+                run_dir,
+                progress=not a.no_progress,
+                resume=bool(a.resume),
+                trust_pickle=a.trust_pickle,
+                on_rows=on_rows,
+            )
+    finally:
+        if logger is not None:
+            logger.close()
     took = time.time() - t0
     plot = _reward_plot(path)
     print(f"run directory: {path}  ({took:.1f} s)")
@@ -111,6 +153,19 @@ def run(a: argparse.Namespace) -> int:
         print(f"reward plot:   {plot}")
     _summary(path)
     return 0
+
+
+def _names_world(a: argparse.Namespace, cfg: C.Config) -> bool:
+    """Whether the world came from this command line (a new run, or ``--resume`` with
+    ``--world`` or ``--set world=`` naming the saved one): only then is a
+    ``gym:<module>:<EnvId>`` module imported from the current folder
+    (:func:`biodream.worlds.gym_world.user_named`)."""
+    if not a.resume:
+        return True
+    given = [
+        o.partition("=")[2].strip() for o in a.overrides if o.partition("=")[0].strip() == "world"
+    ]
+    return cfg.world in (a.world, *given)
 
 
 def _reward_plot(run_dir: Path) -> Path:

@@ -14,8 +14,10 @@ Counting, from the run's ``metrics.csv`` rates and ``config.json`` step counts:
   one-hot has one non-zero column);
 * steps per game: awake, T_startup (model only) + the game's agent steps (``steps`` column);
   a dream, T_warmup + T_dream (the agent sits out the warm-up with ``dream_init=real``);
-  planning, (T - 1) // (2 n_fut) plans of n_fut steps; dreams and plans only in games
-  >= start_learn;
+  planning, (T - 1) // (2 n_fut) plans of n_fut steps; dreams in every game that had
+  them (its metrics.csv row has a ``dream_return``: from game 0 on where
+  ``agent.update_every_episode``, the authors' SPEC §6b.1, else from ``start_learn``),
+  plans only in games >= start_learn;
 * energy = SynOps × 23.6 pJ, the energy of one synaptic spike operation on Intel Loihi
   (M. Davies et al., "Loihi: A Neuromorphic Manycore Processor with On-Chip Learning",
   IEEE Micro 38(1), 2018, table of core energies: 23.6 pJ per synaptic spike op). It covers
@@ -84,9 +86,25 @@ def _metrics_rows(path: Path) -> list[dict]:
     return rows
 
 
-def _per_game(cfg, frac_learn: float, steps: float, agent: tuple, model: tuple) -> dict:
+def _dreamed_fraction(cfg, rows: list[dict]) -> float:
+    """The fraction of the rows (games) after which the dreams ran: those with a
+    ``dream_return`` (empty: no dream; :func:`biodream.training.play_game` dreams from game
+    0 with ``agent.update_every_episode``, else from ``start_learn``). A metrics.csv without
+    the column: that schedule, from the config."""
+    if not cfg.phases.n_dreams:
+        return 0.0
+    if "dream_return" in rows[0]:
+        return sum(r.get("dream_return") not in (None, "") for r in rows) / len(rows)
+    early = cfg.agent.update_every_episode
+    return sum(early or int(r["game"]) >= cfg.agent.start_learn for r in rows) / len(rows)
+
+
+def _per_game(
+    cfg, frac_learn: float, frac_dream: float, steps: float, agent: tuple, model: tuple
+) -> dict:
     """Per phase, per game: (agent, model) steps and what they cost; ``agent`` and ``model``
-    are each module's (SynOps, spikes, input MACs) per step."""
+    are each module's (SynOps, spikes, input MACs) per step; ``frac_dream`` the fraction of
+    games that dreamed, ``frac_learn`` of games that planned (from start_learn on)."""
     (syn_a, spk_a, mac_a), (syn_m, spk_m, mac_m) = agent, model
     ph = cfg.phases
     agent_warm = 0 if ph.dream_init == "real" else ph.T_warmup
@@ -95,8 +113,8 @@ def _per_game(cfg, frac_learn: float, steps: float, agent: tuple, model: tuple) 
         # (agent steps, model steps) per game, averaged over the run's games
         "awake": (steps, ph.T_startup + steps),
         "dream": (
-            frac_learn * ph.n_dreams * (agent_warm + ph.T_dream),
-            frac_learn * ph.n_dreams * (ph.T_warmup + ph.T_dream),
+            frac_dream * ph.n_dreams * (agent_warm + ph.T_dream),
+            frac_dream * ph.n_dreams * (ph.T_warmup + ph.T_dream),
         ),
         "planning": (frac_learn * n_plans * ph.n_fut, frac_learn * n_plans * ph.n_fut),
     }
@@ -131,13 +149,16 @@ def cost_report(run_dir: Path | str) -> dict:
     steps = _mean(rows, "steps") if "steps" in rows[0] else float(ph.T)
     games = len({int(r["game"]) for r in rows})
     frac_learn = sum(int(r["game"]) >= cfg.agent.start_learn for r in rows) / len(rows)
+    frac_dream = _dreamed_fraction(cfg, rows)
 
     syn_a = rate_a * NA * (NA - 1 + K)  # SynOps per agent step
     syn_m = rate_m * NM * (NM - 1 + D + 1)  # SynOps per model step
     spk_a, spk_m = rate_a * NA, rate_m * NM
     mac_a, mac_m = NA * D, NM * (1 + D)
 
-    per_game = _per_game(cfg, frac_learn, steps, (syn_a, spk_a, mac_a), (syn_m, spk_m, mac_m))
+    per_game = _per_game(
+        cfg, frac_learn, frac_dream, steps, (syn_a, spk_a, mac_a), (syn_m, spk_m, mac_m)
+    )
     total = {
         k: sum(p[k] for p in per_game.values())
         for k in ("agent_steps", "model_steps", "spikes", "synops", "input_macs", "energy_uJ")

@@ -21,6 +21,10 @@ charts/dream_return       Σ r̂ of the game's dreams (no point without dreams)
 charts/agent_rate         agent spikes per neuron per step
 charts/model_rate         world-model spikes per neuron per step
 charts/game               the game's index
+charts/SPS                agent steps per second of wall time since the logger
+                          started (CleanRL: global_step / elapsed), per realization
+                          (each realization of the batch takes as many); run folder only
+time/fps                  the same, as SB3 names it (an integer, as SB3 writes it)
 ========================  =====================================================
 
 With a config, the run's folder also holds its hyperparameters: the HPARAMS plugin's
@@ -32,6 +36,7 @@ from __future__ import annotations
 
 import csv
 import json
+import time
 from collections import deque
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -110,6 +115,8 @@ class TensorBoardLogger:
         self._tb = need("torch.utils.tensorboard", "tensorboard", "tensorboard")
         self.writers: dict[int | None, SummaryWriter] = {}
         self._window: dict[tuple[int, str], deque] = {}
+        self._t0 = time.perf_counter()  # CleanRL's start_time: before the first game
+        self._step0: float | None = None  # mean interactions before this session's games
 
     def _writer(self, b: int | None, purge: int | None) -> SummaryWriter:
         if b not in self.writers:
@@ -178,8 +185,22 @@ class TensorBoardLogger:
         mean_step = int(np.mean(steps))
         for tag, xs in per_tag.items():
             self.writers[None].add_scalar(tag, float(np.mean(xs)), mean_step)
+        self._throughput(rows, mean_step)
         for w in self.writers.values():
             w.flush()
+
+    def _throughput(self, rows: list[dict], mean_step: int) -> None:
+        """charts/SPS and time/fps: agent steps (mean over the realizations) since the
+        logger started, per second of wall time."""
+        if self._step0 is None:  # the interactions before the first game logged
+            before = [float(r["interactions"]) - (_num(r.get("steps")) or 0.0) for r in rows]
+            self._step0 = float(np.mean(before))
+        elapsed = time.perf_counter() - self._t0
+        if elapsed <= 0:
+            return
+        sps = (mean_step - self._step0) / elapsed
+        self.writers[None].add_scalar("charts/SPS", sps, mean_step)
+        self.writers[None].add_scalar("time/fps", int(sps), mean_step)
 
     def close(self) -> None:
         for w in self.writers.values():

@@ -19,7 +19,9 @@ __all__ = [
     "WorldError",
     "WorldSpec",
     "check_world",
+    "is_atari",
     "make_world",
+    "world_defaults",
     "world_options",
 ]
 
@@ -84,6 +86,28 @@ _OPTIONS: dict[str, dict[str, _Opt]] = {
         **_PROJECTION,
     },
 }
+
+
+ATARI_WORLDS = ("pong-ram", "pong-pixels", "boxing-pixels")
+"""The worlds that are Atari games (ale-py)."""
+
+
+def is_atari(name: str) -> bool:
+    """An Atari game: one of :data:`ATARI_WORLDS`, or a Gymnasium id of ale-py's
+    (``gym:ALE/Pong-v5``, ``gym:ale_py:ALE/Pong-v5``)."""
+    return name in ATARI_WORLDS or (name.startswith("gym:") and "ALE/" in name[4:])
+
+
+def world_defaults(name: str) -> dict[str, dict[str, int]]:
+    """The world's own defaults, applied by :func:`biodream.config.resolve` to each key the
+    user does not set: none for Atari games (the preset's: 20 NOOP start-up frames, the
+    NOOPs of SPEC §6 after which Pong serves, and learning from the preset's game). For
+    every other world, no start-up frames (its "action 0" is no NOOP, and its episode can
+    end in them: CartPole falls within 20 pushes to the left, and the agent never acts) and
+    learning from the first game (the presets' start_learn is the Atari protocol's)."""
+    if is_atari(name):
+        return {}
+    return {"phases": {"T_startup": 0}, "agent": {"start_learn": 0}}
 
 
 def world_options(name: str) -> dict[str, str]:

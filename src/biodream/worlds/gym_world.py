@@ -113,23 +113,70 @@ def _layers(env) -> list:
     return out
 
 
+_USER_NAMED: list[str] = []
+"""The modules of the ``gym:<module>:<EnvId>`` worlds that the user named in this process
+(:func:`user_named`): these are imported as Python imports the user's own code."""
+
+
+def _module_of(world: str | None) -> str | None:
+    """``my_env`` of ``gym:my_env:MyEnv-v0`` (None for any other world)."""
+    if not world or not world.startswith("gym:") or ":" not in world[4:]:
+        return None
+    return world[4:].partition(":")[0] or None
+
+
 @contextmanager
-def _installed_only() -> Iterator[None]:
-    """``sys.path`` without the current folder ('' or its path) while a gym id is made: a
-    world id (it may come from a run directory's config.json) imports installed modules
-    only, never a file planted where biodream runs."""
+def user_named(world: str | None) -> Iterator[None]:
+    """While this runs, the module of ``world`` (``gym:my_env:MyEnv-v0``: ``my_env``) is
+    the user's own: it is imported as Gymnasium's ``my_env:MyEnv-v0`` form imports it from
+    the user's own command, from ``sys.path`` as the user's environment set it
+    (``PYTHONPATH``) with the current folder first, as ``python -m`` puts it (the
+    ``biodream`` script's own ``sys.path`` does not hold it).
+
+    Why only then: a world's name also comes from run directories (``config.json`` of a
+    run that ``--resume``, ``dream``, ``diagnose``, ``export`` read), and a run directory
+    must never choose code to run by itself: a ``my_env.py`` planted beside a run folder
+    that one ``cd``s into would otherwise run. So a module is searched in the current folder
+    only where the user named the world themselves: ``biodream train --world
+    gym:my_env:MyEnv-v0`` (a new run; on ``--resume`` only when ``--world`` names it again,
+    the saved world checked to be that one), or :func:`biodream.api.train` of a new config
+    (the caller's program made it). Everywhere else (None here) a module is imported only
+    from ``sys.path`` without the current folder, ``''`` or its path, whatever
+    ``PYTHONPATH`` says (an installed package, or a folder put on ``PYTHONPATH`` that is not
+    the current one), or is one the caller's process has already imported."""
+    module = _module_of(world)
+    if module is None:
+        yield
+        return
+    _USER_NAMED.append(module)
+    try:
+        yield
+    finally:
+        _USER_NAMED.remove(module)
+
+
+@contextmanager
+def _search_path(user: bool) -> Iterator[None]:
+    """``sys.path`` while a gym id is made: ``user`` (a module the user named, see
+    :func:`user_named`): the current folder first, then ``sys.path`` as it is; else
+    ``sys.path`` without the current folder ('' or its path), so that a world id that a run
+    directory's config.json names imports only modules found outside it."""
     here = os.path.realpath(os.getcwd())
     saved = list(sys.path)
-    sys.path[:] = [p for p in saved if p and os.path.realpath(p) != here]
+    if user:
+        sys.path[:] = [here, *saved]
+    else:
+        sys.path[:] = [p for p in saved if p and os.path.realpath(p) != here]
     try:
         yield
     finally:
         sys.path[:] = saved
 
 
-def _import_env_module(env_id: str) -> None:
-    """Import the ``module`` of a ``module:EnvName`` id, refused unless it is an installed
-    module (found on ``sys.path`` without the current folder)."""
+def _import_env_module(env_id: str, user: bool) -> None:
+    """Import the ``module`` of a ``module:EnvName`` id from the path :func:`_search_path`
+    gives: with the current folder where the user named it, else refused unless it is
+    found without the current folder (an installed module, or one on ``PYTHONPATH``)."""
     module, _, name = env_id.partition(":")
     if not module or not name or ":" in name:
         raise WorldError(f"gym:{env_id}: expected gym:<EnvId> or gym:<module>:<EnvId>")
@@ -141,9 +188,15 @@ def _import_env_module(env_id: str) -> None:
         spec = importlib.util.find_spec(module.split(".")[0])
     except (ImportError, ValueError):
         spec = None
+    if spec is None and user:
+        raise WorldError(
+            f"gym:{env_id}: no module {module!r} in the current folder nor on sys.path (PYTHONPATH)"
+        )
     if spec is None:
         raise WorldError(
-            f"gym:{env_id}: no installed module {module!r} (the current folder is not searched)"
+            f"gym:{env_id}: no installed module {module!r} (a world that a run directory "
+            "names is not imported from the current folder: install it, put its folder on "
+            "PYTHONPATH, or name it again with --world)"
         )
     try:
         importlib.import_module(module)
@@ -152,14 +205,41 @@ def _import_env_module(env_id: str) -> None:
         raise WorldError(f"gym:{env_id}: cannot import {module!r} ({line})") from None
 
 
-def _make_env(env_id: str):
+def _renders_rgb(env_id: str) -> bool:
+    """Whether to ask the env for rgb_array frames: unless its class's metadata lists
+    render modes without "rgb_array" (as Gymnasium's own ``metadata`` default, ``[]``, of
+    an env that does not render)."""
     import gymnasium as gym
 
-    with _installed_only():
+    try:
+        entry = gym.spec(env_id.rpartition(":")[2]).entry_point  # the module is imported
+        if entry is None:
+            return True
+        creator = entry if callable(entry) else gym.envs.registration.load_env_creator(entry)
+        modes = getattr(creator, "metadata", {}).get("render_modes")
+    except Exception:  # noqa: BLE001 - gym.make says what is wrong, in one line
+        return True
+    return not isinstance(modes, list | tuple) or "rgb_array" in modes
+
+
+def _make_env(env_id: str):
+    """The env, rendering rgb_array frames where its constructor takes ``render_mode``
+    (an env without that argument is made without it; :meth:`GymWorld.frame` then draws
+    ξ)."""
+    import gymnasium as gym
+
+    user = ":" in env_id and env_id.partition(":")[0] in _USER_NAMED
+    with _search_path(user):
         if ":" in env_id:
-            _import_env_module(env_id)
+            _import_env_module(env_id, user)
         try:
-            return gym.make(env_id, render_mode="rgb_array")
+            if _renders_rgb(env_id):
+                try:
+                    return gym.make(env_id, render_mode="rgb_array")
+                except TypeError as err:  # a constructor without render_mode
+                    if "render_mode" not in str(err):
+                        raise
+            return gym.make(env_id)
         except (gym.error.Error, ImportError, ValueError, TypeError, AttributeError) as err:
             line = (str(err).splitlines() or [type(err).__name__])[0]
             raise WorldError(f"gym:{env_id}: cannot make this Gymnasium env ({line})") from None
