@@ -188,8 +188,9 @@ def test_start_up_frames_default_per_world():
     assert C.resolve(world=cp).agent.start_learn == 0
     assert C.resolve(world=cp, overrides=["agent.start_learn=5"]).agent.start_learn == 5
     for name in C.PRESETS:  # Atari keeps every preset's own value
-        assert C.resolve(name).phases.T_startup == C.build_config(C.PRESETS[name]).phases.T_startup
-        assert C.resolve(name).agent.start_learn == C.build_config(C.PRESETS[name]).agent.start_learn
+        own = C.build_config(C.PRESETS[name])
+        assert C.resolve(name).phases.T_startup == own.phases.T_startup
+        assert C.resolve(name).agent.start_learn == own.agent.start_learn
         for world in ("pong-pixels", "boxing-pixels", "gym:ALE/Pong-v5"):
             assert C.resolve(name, world=world).phases.T_startup == C.resolve(name).phases.T_startup
 
