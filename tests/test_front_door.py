@@ -159,7 +159,7 @@ def test_preset_main_makes_the_makefiles_main_run_config():
 def test_the_example_and_the_api_page_read_the_one_setting():
     example = (ROOT / "examples" / "train_and_plot.py").read_text()
     page = (ROOT / "docs" / "api.md").read_text()
-    snippet = re.search(r"```python\n(.*?)```", page, re.S).group(1)  # what test_issue29 runs
+    snippet = re.search(r"```python\n(.*?)```", page, re.S).group(1)  # what test_new_user runs
     for text in (example, snippet):
         assert "MAIN_SETTING" in text
         assert "inputs.code=population" not in text  # no copy of the setting

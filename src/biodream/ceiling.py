@@ -1,4 +1,4 @@
-"""The ceiling of dreaming (issue 25): branched dreams in a world model that is never wrong.
+"""The ceiling of dreaming: branched dreams in a world model that is never wrong.
 
 A branched dream (``phases.dream_branch``, :func:`biodream.variants.branch.branch`) starts from a
 real state of the game just played and imagines ``T_branch`` steps in the learned model.
@@ -38,7 +38,7 @@ __all__ = ["branch", "r_star_before", "rollout", "uses_emulator"]
 
 
 def uses_emulator(cfg: Config) -> bool:
-    """Whether the run's branched dreams step the real emulator (issue 25)."""
+    """Whether the run's branched dreams step the real emulator."""
     ph = cfg.phases
     return ph.branch_dynamics == "emulator" or ph.branch_reward == "emulator"
 

@@ -62,7 +62,7 @@ class NeuronConfig(_Strict):
         1,
         ge=1,
         le=1000,
-        description="LIF steps of Δt per env step, on the held input (issue 26 §2: the DYNAP-SE "
+        description="LIF steps of Δt per env step, on the held input (the DYNAP-SE "
         "chip's read window); with K > 1 the readout s̄ is filtered once per env step from the "
         "window's spike count n, s̄ ← d_ro s̄ + (1 - d_ro) n (τ_ro then counts env steps), and "
         "v, ŝ, e are the last substep's",
@@ -70,7 +70,7 @@ class NeuronConfig(_Strict):
     in_conn: Literal["gaussian", "sparse_pos"] = Field(
         "gaussian",
         description="the fixed input weights W_in: gaussian (dense, N(0, σ_in²), SPEC §2) or "
-        "sparse_pos (issue 26 §2, the DYNAP-SE follow-up's): each neuron has in_contacts "
+        "sparse_pos (the dynapse preset's): each neuron has in_contacts "
         "contacts split into parts of 1..in_max_mult, each part on a distinct source drawn "
         "uniformly among ξ's inputs, W_in = in_w × multiplicity (positive, fixed)",
     )
@@ -96,14 +96,14 @@ class AdamConfig(_Strict):
         gt=0,
         le=1,
         description="lr × drop each time an optimizer's own step count reaches a multiple of "
-        "drop_every: step t uses lr·drop^⌊(t-1)/drop_every⌋ (the DYNAP-SE follow-up: 0.99; the "
+        "drop_every: step t uses lr·drop^⌊(t-1)/drop_every⌋ (the dynapse preset: 0.99; the "
         "authors' code has it commented out, SPEC §6b; 1: no decay)",
     )
     drop_every: int = Field(10_000, ge=1, description="steps between two lr drops")
 
 
 class InputConfig(_Strict):
-    """What both networks read of ξ (:mod:`biodream.inputs`; issue 15 variant 6)."""
+    """What both networks read of ξ (:mod:`biodream.inputs`; docs/dreams-that-pay.md, variant 6)."""
 
     code: Literal["scaled", "population"] = Field(
         "scaled",
@@ -175,13 +175,13 @@ class AgentConfig(NeuronConfig):
     dream_adam: bool = Field(
         False,
         description="dreams update W^A and R^π with an Adam state of their own (its moments "
-        "and step count apart from the awake updates'; issue 15); false: one Adam state for both",
+        "and step count apart from the awake updates'); false: one Adam state for both",
     )
     critic: bool = Field(
         False,
         description="a value readout V = R^V s̄ learned by TD(λ_V) from real rewards; the "
         "policy gradient credits δ_t = r_t + V_{t+1} - V_t instead of r_t, awake and in dreams "
-        "and plans (r̂ there; issue 15 variant 4)",
+        "and plans (r̂ there)",
     )
     lr_V: float = Field(0.001, ge=0, description="critic: Adam learning rate of R^V")
     lam_V: float = Field(0.9, ge=0, le=1, description="critic: decay λ_V of the TD(λ) trace")
@@ -222,8 +222,8 @@ class ModelConfig(NeuronConfig):
         ge=0,
         description="after each real game, before its dreams: this many more passes of the "
         "model's own learning rule (SPEC §4, its Adam state) over the game's real transitions, "
-        "the model reset before each (a sleep replay: more model updates per real step; "
-        "issue 25); its state after the game is kept for what follows; 0: none",
+        "the model reset before each (a sleep replay: more model updates per real step); "
+        "its state after the game is kept for what follows; 0: none",
     )
     zero_diag: bool = Field(
         True,
@@ -285,7 +285,7 @@ class PhaseConfig(_Strict):
         None,
         ge=0,
         lt=1,
-        description="β_b of a reward baseline in dreams and plans (issue 15): the evidence gets "
+        description="β_b of a reward baseline in dreams and plans: the evidence gets "
         "r̂_t - b instead of r̂_t, then b ← β_b b + (1 - β_b) r̂_t, one b per realization "
         "(starts at 0, carried across dreams and games); None: no baseline",
     )
@@ -298,18 +298,18 @@ class PhaseConfig(_Strict):
         False,
         description="a dream stops for a realization when its ball, having been in play, "
         "leaves play (Pong from RAM: ball_y <= 8 or ball_x <= 8 or >= 200); the stopped "
-        "realization's later steps add no evidence (r̂ = 0, no new trace) (issue 15)",
+        "realization's later steps add no evidence (r̂ = 0, no new trace)",
     )
     dream_gate: bool = Field(
         False,
         description="a dream updates the agent only while the model's mean awake Δξ error of "
         "the last 10 games (metrics model_xi_error) is below its running median (the median "
-        "of that mean over all games so far); per realization; the dream still runs (issue 15)",
+        "of that mean over all games so far); per realization; the dream still runs",
     )
     dream_branch: int = Field(
         0,
         ge=0,
-        description="short dreams branched from real states after each game (issue 15): each "
+        description="short dreams branched from real states after each game: each "
         "starts at an agent step drawn uniformly among the game's, both networks replay the "
         "real inputs before it without learning, then T_branch imagined steps and an agent "
         "update (F starts at 0); 0: none",
@@ -318,21 +318,21 @@ class PhaseConfig(_Strict):
     replay_updates: int = Field(
         0,
         ge=0,
-        description="the equal-update control of issue 15 (b): after each game's update (from "
+        description="an equal-update control for dreaming: after each game's update (from "
         "start_learn on), this many extra agent updates, each from the game's own awake "
         "evidence G again (as a dream's update: on the dream Adam state with agent.dream_adam); "
         "no model use; 0: none",
     )
     branch_dynamics: Literal["model", "emulator"] = Field(
         "model",
-        description="what moves ξ in a branched dream (issue 25, the ceiling of dreaming): "
+        description="what moves ξ in a branched dream (the ceiling of dreaming): "
         "model (ξ ← ξ + Δξ̂, today's branch) or emulator (the real emulator restored to the "
         "game's state at the branch start and stepped on the agent's actions; a perfect "
         "model's dynamics); its steps are counted in metrics.csv's dream_sim_steps",
     )
     branch_reward: Literal["model", "emulator"] = Field(
         "model",
-        description="the reward a branched dream credits (issue 25): model (r̂ of the model, "
+        description="the reward a branched dream credits: model (r̂ of the model, "
         "stepped on the branch's inputs) or emulator (the true reward as r̂ learns it: "
         "r*_t = r_trace r*_t-1 + r_t of the emulator's rewards on the same actions from the "
         "same state, r* carried from the real game at the branch start)",
@@ -489,8 +489,8 @@ _DYNAPSE: dict[str, Any] = {
     },
 }
 _DYNAPSE_NOTE = """
-The DYNAP-SE follow-up's protocol (Blakowski et al. 2024; docs/anchors/dynapse-protocol.md,
-issue 26 §2), off-chip: no recurrence, only the readouts R^π, R^ξ, R^r learn; 40 place cells
+The DYNAP-SE follow-up's protocol (Blakowski et al. 2024; docs/anchors/dynapse-protocol.md),
+off-chip: no recurrence, only the readouts R^π, R^ξ, R^r learn; 40 place cells
 (10 per RAM variable, its centres and width on raw bytes, peak 139.6) quantized to its
 generators' 33 Hz levels; fixed sparse positive input weights (8 contacts in parts of 1-4),
 one draw per condition; 18 LIF steps per env step with the readout on the window's spike

@@ -1,4 +1,4 @@
-"""What every pre-registered confirmation report does (issues 25 and 26 §2): refuse a
+"""What every pre-registered confirmation report does (docs/results/*-confirm/): refuse a
 verdict until each condition holds the panel's own config at full size, then the primary
 contrasts (one-sided Mann-Whitney on the per-realization AUC from game 50, Holm over the
 primary pairs, Hodges-Lehmann shift with its exact interval) and the rule

@@ -1,5 +1,5 @@
 """``biodream diagnose RUN_DIR --counterfactual``: what the world model knows of the
-counterfactual (issue 25 §3), on a trained run with all learning off (outputs go to
+counterfactual, on a trained run with all learning off (outputs go to
 ``RUN_DIR/diagnose/``; nothing of the run changes).
 
 Over ``games`` fresh real games (new world seeds and random streams) of every realization,

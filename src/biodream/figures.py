@@ -264,10 +264,10 @@ def plot_curves(panel: Panel, run_dir: Path) -> list[Path]:
 
 
 def plot_study(panel: Panel, run_dir: Path) -> list[Path]:
-    """A study of many conditions (issue 15): left, the realization-mean block curve of each
-    (its s.e.m. shaded, one colour each, the controls thicker); right, each realization's AUC
-    from the panel's ``first_game`` (dots) and the condition's mean (bar), a single control's
-    mean dashed. Unfinished runs are drawn and labelled as such."""
+    """A study of many conditions (a screening or a confirmation): left, the realization-mean
+    block curve of each (its s.e.m. shaded, one colour each, the controls thicker); right,
+    each realization's AUC from the panel's ``first_game`` (dots) and the condition's mean
+    (bar), a single control's mean dashed. Unfinished runs are drawn and labelled as such."""
     dirs = _present(panel, run_dir)
     first = panel.extra.get("first_game", stats.BLOCK)
     pairs = stats.contrast_pairs(panel.extra.get("control") or [], list(dirs))
@@ -310,7 +310,7 @@ def plot_study(panel: Panel, run_dir: Path) -> list[Path]:
 
 
 def plot_sweep(panel: Panel, run_dir: Path) -> list[Path]:
-    """A grid of conditions (issue 25's learner sweep): :func:`plot_study`'s figure, and
+    """A grid of conditions (the ``learner-sweep`` panel): :func:`plot_study`'s figure, and
     ``<panel>-grid.png/.pdf``: the mean AUC from ``first_game`` of each cell (rows and
     columns from ``extra["grid"]``: label → [row value, column value]), its s.e.m. and the
     number of finished realizations written in the cell; a cell without a run is blank."""

@@ -1,4 +1,4 @@
-"""The named hooks through which research variants change the paper's phases (issue 28).
+"""The named hooks through which research variants change the paper's phases.
 
 The phases (:mod:`biodream.phases`) call these hooks at fixed points and name no variant;
 each variant (:mod:`biodream.variants`, one module and one config key each) overrides the

@@ -1,4 +1,6 @@
-"""What the networks read of a world state ξ: the input code (SPEC §7, issue 15 variant 6).
+"""What the networks read of a world state ξ: the input code (SPEC §7).
+
+The population code is variant 6 of docs/dreams-that-pay.md.
 
 ``scaled`` (the paper's): ξ_in = (ξ - offset) / scale, about [0, 1], one input per world
 variable. ``population``: each ξ_in,k read by P units with Gaussian tuning curves whose
@@ -7,8 +9,8 @@ centres c_j = j / (P - 1), j = 0..P-1, tile [0, 1] (place-cell-like)::
     x_{k,j} = exp(-(ξ_in,k - c_j)² / (2 σ²)),   σ = width (default 1 / (P - 1))
 
 so the networks' input has D·P entries, ordered k-major (the P units of ξ_0 first). The
-model still predicts Δξ (D values); only what the networks read changes. The DYNAP-SE
-follow-up's place cells (issue 26 §2) move the centres (c_j = lo + j (hi - lo)/(P - 1)),
+model still predicts Δξ (D values); only what the networks read changes. The ``dynapse``
+preset's place cells move the centres (c_j = lo + j (hi - lo)/(P - 1)),
 scale the peak (x ← g x) and quantize to its spike generators' rate levels (x ← q⌊x/q⌋).
 :class:`XiRange` is what the realizations have seen of ξ awake (where dreams are kept and
 start).

@@ -86,7 +86,7 @@ def _study(
     plot: str = "study",
     **extra: Any,
 ) -> Panel:
-    """A screening study of this project (issue 15): Pong from RAM, 10 x 1000 games, not a
+    """A screening study of this project: Pong from RAM, 10 x 1000 games, not a
     panel of the paper (``reproduce all`` leaves it out); its contrasts are against
     ``control`` (a label or (condition, control) pairs; default: the first condition)."""
     control = next(iter(conditions)) if control is None else control
@@ -138,7 +138,7 @@ _DREAM_VARIANTS = {
         for n in (2, 4, 8)
     },
 }
-"""Issue 15's screening (docs/dreams-that-pay.md): each variant implemented so far, the
+"""The screening of docs/dreams-that-pay.md: each variant implemented so far, the
 no-dreaming control and the base learner's dream. Branched dreams: m x k = 50 or 45
 imagined steps per game, about one dream's."""
 _POPULATION = "inputs.code=population"
@@ -153,7 +153,7 @@ _READOUTS = {
     )
     for dreams, d in (("no dreaming", _NO_DREAM), ("dreaming", _DREAM))
 }
-"""Issue 15 variant 6 (docs/dreams-that-pay.md): the DYNAP-SE follow-up's setting (fixed
+"""Variant 6 of docs/dreams-that-pay.md, the setting of the DYNAP-SE chip (fixed
 recurrent weights, population-coded inputs, readouts learn) taken apart: each arm with and
 without dreaming. The first two conditions are the screening's own controls."""
 _CRITIC = "agent.critic=true"
@@ -162,14 +162,15 @@ _CRITIC_CONDITIONS = {
     "actor-critic, dreaming": [_CRITIC, _DREAM],
     "actor-critic, planning n_fut=4": [_CRITIC, _NO_DREAM, "phases.n_fut=4"],
 }
-"""Issue 15 variant 4: the critic's imagined advantages in dreams and plans, against the same
-actor-critic with no model use."""
+"""Variant 4 of docs/dreams-that-pay.md: the critic's imagined advantages in dreams and plans,
+against the same actor-critic with no model use."""
 _DREAM_ONLY_PG = ["agent.learn_awake=false", _DREAM]
 
 _BRANCHED = _DREAM_VARIANTS["10 short dreams of 5"]
 _EMU_XI, _EMU_R = "phases.branch_dynamics=emulator", "phases.branch_reward=emulator"
 CEILING_REFERENCE = "10 short dreams of 5"
-"""The learned model's branched dreams: dynamics and reward of the model (issue 15's best)."""
+"""The learned model's branched dreams: dynamics and reward of the model (the best of the
+``dream-variants`` screening)."""
 _CEILING = {
     "(a) no model use": [_NO_DREAM],
     "(b) 10 equal updates": [_NO_DREAM, "phases.replay_updates=10"],
@@ -178,18 +179,18 @@ _CEILING = {
     "ceiling: model dynamics, true reward": [*_BRANCHED, _EMU_R],
     "ceiling: emulator dynamics, true reward": [*_BRANCHED, _EMU_XI, _EMU_R],
 }
-"""Issue 25's screening of the ceiling of dreaming: the branched dreams (10 of 5 steps) with
-dynamics {learned model, emulator} x reward {model's r̂, true r*}, the reference (both of
-the model), (a) no model use and (b) 10 equal updates from the real game's evidence."""
+"""The screening of the ceiling of dreaming (``ceiling-screening``): the branched dreams (10 of 5
+steps) with dynamics {learned model, emulator} x reward {model's r̂, true r*}, the reference
+(both of the model), (a) no model use and (b) 10 equal updates from the real game's evidence."""
 _CEILING_PAIRS = [(c, "(a) no model use") for c in list(_CEILING)[1:]] + [
     (c, CEILING_REFERENCE) for c in _CEILING if c.startswith("ceiling")
 ]
 
 LR_FACTORS = (0.5, 1.0, 2.0, 4.0)
-"""Issue 25's learner sweep: the agent's Adam learning rates (lr_W and lr_R_pi together) as
-multiples of the preset's."""
+"""The learner sweep (``learner-sweep``): the agent's Adam learning rates (lr_W and lr_R_pi
+together) as multiples of the preset's."""
 REPLAYS = (0, 1, 3, 10)
-"""Issue 25's learner sweep: extra updates per game from the real game's own evidence."""
+"""The learner sweep: extra updates per game from the real game's own evidence."""
 
 
 _UNUSED_MODEL = "model.freeze_after=0"
@@ -214,7 +215,7 @@ def _learner(factor: float, replays: int) -> list[str]:
 
 _SWEEP_GRID = {f"lr x{f:g}, {n} replays": (f, n) for f in LR_FACTORS for n in REPLAYS}
 _SWEEP = {label: _learner(f, n) for label, (f, n) in _SWEEP_GRID.items()}
-"""Issue 25 §2, the best learner without a model: lr x {0.5, 1, 2, 4} x replay_updates
+"""The learner sweep, the best learner without a model: lr x {0.5, 1, 2, 4} x replay_updates
 {0, 1, 3, 10}, no dreaming, the unused world model frozen; "lr x1, 0 replays" is (a), the
 learner as it is."""
 
@@ -250,7 +251,7 @@ def confirmation(
     names = " and ".join(v for v, _, _ in variants)
     return _curves(
         "dream-confirm",
-        f"Issue 15 confirmation: {names} vs no model use and equal updates "
+        f"Dream confirmation: {names} vs no model use and equal updates "
         "(Pong RAM, realizations 100-129, 2000 games)",
         "pong-ram",
         "- (pre-registered: pays when the AUC shift >= 0.2, Holm p < 0.05 against (a) and (b))",
@@ -274,7 +275,7 @@ _DYNAPSE_CONDITIONS = {
     "no dreaming, lr 0.002": [_NO_DREAM, _SLOW_LR],
     "dreaming, lr 0.002": [_DREAM, _SLOW_LR],
 }
-"""Issue 26 §2: the DYNAP-SE follow-up's protocol (``--preset dynapse``): its two
+"""The DYNAP-SE follow-up's protocol (``--preset dynapse``, docs/results/dynapse/): its two
 conditions at its committed policy lr 0.004, the equal-updates control it lacked (one extra
 update per game from the real game's own evidence), and the lr-matched pair at the 0.002 its
 config notes "for dreaming" (which lr its runs used cannot be told from its files)."""
@@ -287,7 +288,7 @@ _DYNAPSE_PAIRS = [
 ]
 
 DYNAPSE_OFFSET = 300
-"""The first realization of issue 26 §2's confirmation: 300-329, never used before."""
+"""The first realization of ``dynapse-confirm``: 300-329, never used before."""
 DYNAPSE_LRS = {"0.004": [], "0.002": [_SLOW_LR]}
 """The policy's Adam lr the DYNAP-SE confirmation may run at: the follow-up's committed 0.004,
 or the 0.002 its config notes "for dreaming" (docs/results/dynapse-confirm/PROTOCOL.md says
@@ -301,11 +302,11 @@ screening (docs/results/dynapse/screening.txt): "dreaming, lr 0.002" averaged -0
 
 
 def dynapse_confirmation(lr: str) -> Panel:
-    """Issue 26 §2's pre-registered confirmation (docs/results/dynapse-confirm/PROTOCOL.md):
-    ``--preset dynapse``, realizations 300-329 x 2000 games, at the policy lr ``lr`` (a key of
-    :data:`DYNAPSE_LRS`) for all three conditions: dreaming, no dreaming, and no dreaming with
-    one equal update per game. Primary: dreaming against each of the other two (one-sided,
-    Holm over the two)."""
+    """The DYNAP-SE protocol's pre-registered confirmation
+    (docs/results/dynapse-confirm/PROTOCOL.md): ``--preset dynapse``, realizations 300-329 x
+    2000 games, at the policy lr ``lr`` (a key of :data:`DYNAPSE_LRS`) for all three
+    conditions: dreaming, no dreaming, and no dreaming with one equal update per game.
+    Primary: dreaming against each of the other two (one-sided, Holm over the two)."""
     if lr not in DYNAPSE_LRS:
         raise ValueError(f"dynapse_confirmation: lr {lr!r} (valid: {', '.join(DYNAPSE_LRS)})")
     sets = [*DYNAPSE_LRS[lr], f"realization_offset={DYNAPSE_OFFSET}"]
@@ -317,7 +318,7 @@ def dynapse_confirmation(lr: str) -> Panel:
     pairs = [("dreaming", "no dreaming, 1 equal update"), ("dreaming", "no dreaming")]
     return _curves(
         "dynapse-confirm",
-        f"Issue 26 confirmation: the DYNAP-SE protocol's dreaming vs equal updates and no "
+        f"DYNAP-SE confirmation: the protocol's dreaming vs equal updates and no "
         f"dreaming (policy lr {lr}; Pong RAM, realizations 300-329, 2000 games)",
         "pong-ram",
         "- (pre-registered: dreaming pays when its AUC shift >= 0.2, Holm p < 0.05 against "
@@ -332,8 +333,8 @@ def dynapse_confirmation(lr: str) -> Panel:
 
 
 CEILING_OFFSET = 200
-"""The first realization of issue 25's confirmation: 200-229, never used before (screening
-0-9, issue 15's confirmation 100-129)."""
+"""The first realization of ``ceiling-confirm``: 200-229, never used before (screening
+0-9, ``dream-confirm`` 100-129)."""
 CEILING_BEST = "ceiling: emulator dynamics, true reward"
 """The screening's best ceiling condition (docs/results/ceiling-confirm/PROTOCOL.md,
 "Chosen": AUC -0.788, the largest of the three that use the emulator)."""
@@ -345,7 +346,7 @@ docs/results/learner-sweep/choose_c.py)."""
 def ceiling_confirmation(
     ceiling: tuple[str, Sequence[str]], learner: tuple[str, Sequence[str]]
 ) -> Panel:
-    """Issue 25's pre-registered confirmation (docs/results/ceiling-confirm/PROTOCOL.md),
+    """The ceiling's pre-registered confirmation (docs/results/ceiling-confirm/PROTOCOL.md),
     once the screening has chosen: realizations 200-229 x 2000 games of the learned model's
     branched dreams (10 of 5), (b) 10 equal updates, (c) the best tuned learner without a
     model (``learner``: a label and sets of the ``learner-sweep`` panel) and the best
@@ -368,7 +369,7 @@ def ceiling_confirmation(
     pairs = [(variant, b)] + ([] if same_as_b else [(variant, c)])
     return _curves(
         "ceiling-confirm",
-        f"Issue 25 confirmation: {variant} vs (b) and (c) (Pong RAM, realizations 200-229, "
+        f"Ceiling confirmation: {variant} vs (b) and (c) (Pong RAM, realizations 200-229, "
         "2000 games)",
         "pong-ram",
         "- (pre-registered: the ceiling pays when its AUC shift >= 0.2, Holm p < 0.05 "
@@ -565,7 +566,7 @@ PANELS: dict[str, Panel] = {
             plot="curves",
             # the caption: "as a function of number of planning steps": the two ends of Fig
             # 3D's n_fut = 1, 2, 4, 8. Contrasts against no dreaming, pre-registered in
-            # docs/results/fig4a/PROTOCOL.md (Holm over its three); issue 30's equal-updates
+            # docs/results/fig4a/PROTOCOL.md (Holm over its three); the equal-updates
             # control (one extra update per game from the real game's evidence, as many as
             # one dream's) in a secondary, descriptive table
             extra={
@@ -576,27 +577,27 @@ PANELS: dict[str, Panel] = {
         ),
         _study(
             "dream-variants",
-            "Issue 15 screening: variants of dreaming vs no dreaming (Pong RAM, 1000 games)",
+            "Dream screening: variants of dreaming vs no dreaming (Pong RAM, 1000 games)",
             "- (pre-registered: a variant is selected when its mean AUC shift over "
             "no dreaming is > 0.1)",
             _DREAM_VARIANTS,
         ),
         _study(
             "dream-readouts",
-            "Issue 15 variant 6: population code and fixed W, with and without dreaming",
+            "Dream readouts: population code and fixed W, with and without dreaming",
             "- (follow-up on DYNAP-SE: dreaming ahead with fixed W and population inputs)",
             _READOUTS,
             control=[(k, k.replace("dreaming", "no dreaming")) for k in _READOUTS if "no" not in k],
         ),
         _study(
             "dream-critic",
-            "Issue 15 variant 4: actor-critic with imagined advantages vs no model use",
+            "Dream critic: actor-critic with imagined advantages vs no model use",
             "- (pre-registered: docs/dreams-that-pay.md)",
             _CRITIC_CONDITIONS,
         ),
         _curves(
             "dynapse",
-            "Issue 26: the DYNAP-SE follow-up's protocol off-chip, with its equal-updates "
+            "The DYNAP-SE follow-up's protocol off-chip, with its equal-updates "
             "control (Pong RAM, 2000 games)",
             "pong-ram",
             "- (the follow-up, on chip: dreaming AUC -0.15 +- 0.19 vs no dreaming -0.74 +- "
@@ -609,18 +610,17 @@ PANELS: dict[str, Panel] = {
         ),
         _study(
             "ceiling-screening",
-            "Issue 25 screening: branched dreams in the learned model and in the emulator "
+            "Ceiling screening: branched dreams in the learned model and in the emulator "
             "(Pong RAM, 1000 games)",
-            "- (issue 25: is the model the bottleneck? an instrument: the emulator's steps are "
+            "- (is the model the bottleneck? an instrument: the emulator's steps are "
             "counted in dream_sim_steps, they are not free)",
             _CEILING,
             control=_CEILING_PAIRS,
         ),
         _study(
             "learner-sweep",
-            "Issue 25 learner sweep: agent Adam lr x replay updates, no model use "
-            "(Pong RAM, 1000 games)",
-            "- (issue 25: the best AUC is control (c) of the ceiling's confirmation)",
+            "Learner sweep: agent Adam lr x replay updates, no model use (Pong RAM, 1000 games)",
+            "- (the best AUC is control (c) of the ceiling's confirmation)",
             _SWEEP,
             control="lr x1, 0 replays",
             plot="sweep",

@@ -66,7 +66,7 @@ class Carry(NamedTuple):
     inputs: GameInputs | None = None
     """The game's inputs, kept where a variant asks for ``"inputs"``."""
     states: tuple[list[list], torch.Tensor] | None = None
-    """Where a variant asks for ``"states"`` (issue 25): the worlds'
+    """Where a variant asks for ``"states"`` (the ceiling dreams): the worlds'
     :meth:`~biodream.worlds.base.World.clone_state` before each agent step of the game (its n
     agent steps x B) and the rewards of all its S steps (S, B)."""
 
@@ -98,7 +98,8 @@ class GameResult:
     dream_env_steps: np.ndarray | None = None
     """Real env steps taken by this game's dreams (``dream_init=real``), not interactions."""
     dream_sim_steps: np.ndarray | None = None
-    """Emulator steps taken by this game's ceiling dreams (issue 25), not interactions."""
+    """Emulator steps taken by this game's ceiling dreams (:mod:`biodream.ceiling`), not
+    interactions."""
     carry: Carry = field(default_factory=Carry)
     """What the game hands to the dreams after it."""
 

@@ -66,7 +66,7 @@ def reward_baseline(
     scale: bool,
     live: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The reward an imagined step credits, with a running baseline (issue 15)::
+    """The reward an imagined step credits, with a running baseline (``phases.dream_baseline``)::
 
         A_t = r_t - b   (scale: A_t / (σ + 1e-8))
         b ← β b + (1 - β) r_t;   σ² ← β σ² + (1 - β) (r_t - b_old)²
@@ -141,7 +141,7 @@ def discounted_future(
 def td_errors(
     r: torch.Tensor, v: torch.Tensor, seg_end: torch.Tensor | None = None
 ) -> torch.Tensor:
-    """δ_t = r_t + V_{t+1} - V_t along dim 0 of r, v (T, B) (issue 15 variant 4, γ = 1).
+    """δ_t = r_t + V_{t+1} - V_t along dim 0 of r, v (T, B) (the critic, γ = 1).
 
     An episode here is cut by time, not ended: at the last step of a segment (``seg_end``,
     or t = T - 1) V_{t+1} := V_t, so δ_t = r_t and Σ_t δ_t = Σ_t r_t + V_last - V_first."""

@@ -69,9 +69,9 @@ INTEGER_METRICS = frozenset(
 
 SIM_METRICS = ("dream_sim_steps",)
 """The columns after :data:`METRICS` of a run whose branched dreams step the emulator
-(``phases.branch_dynamics=emulator`` or ``branch_reward=emulator``, issue 25): its emulator
-steps per game, neither interactions nor ``dream_env_steps``. Other runs' metrics.csv is
-unchanged."""
+(``phases.branch_dynamics=emulator`` or ``branch_reward=emulator``, :mod:`biodream.ceiling`):
+its emulator steps per game, neither interactions nor ``dream_env_steps``. Other runs'
+metrics.csv is unchanged."""
 
 
 def metrics_columns(cfg: Config) -> tuple[str, ...]:
@@ -165,7 +165,7 @@ def done_record(path: Path) -> str:
 def run_finished(path: Path) -> bool:
     """A ``DONE`` the run backs: its checkpoint covers every game, ``metrics.csv`` holds a
     row per (realization, game) and the final weights are there, and (a ``DONE`` that
-    holds checksums, every run finished since issue 27) each of :data:`DONE_FILES` is the
+    holds checksums, as :func:`done_record` writes) each of :data:`DONE_FILES` is the
     file the run finished with (a truncated, flipped or edited one is not believed)."""
     path = Path(path)
     if not is_regular(path / "DONE") or not is_regular(path / "weights.safetensors"):
@@ -196,7 +196,7 @@ def run_recorded(path: Path) -> bool:
     """A finished run's record without its weights (:data:`RECORD_FILES`, committed data):
     ``DONE`` holds the checksums of :func:`done_record`, and ``metrics.csv`` and
     ``config.json`` are still the files the run finished with, ``metrics.csv`` with a row
-    per (realization, game). An empty ``DONE`` (runs before issue 27) is not believed."""
+    per (realization, game). An empty ``DONE`` (an older run's, no checksums) is not believed."""
     path = Path(path)
     try:
         saved = json.loads(read_text(path / "DONE", CONFIG_LIMIT).strip() or "null")

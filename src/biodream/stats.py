@@ -255,7 +255,7 @@ def has_blocks_from(n_games: int, first_game: int, block: int = BLOCK) -> bool:
 
 def auc(m: RunMetrics, block: int = BLOCK, first_game: int = 0) -> np.ndarray:
     """(R,) area under each realization's learning curve: the mean of its block rewards,
-    over the blocks that start at game ``first_game`` or later (issue 15: 50)."""
+    over the blocks that start at game ``first_game`` or later (the pre-registered studies: 50)."""
     y = block_curve(m, block)[1]
     first = first_block(first_game, block)
     if first >= y.shape[1]:
@@ -542,7 +542,7 @@ def contrasts(
     """Every other condition of ``runs`` against each control (a label or a list of them),
     or the (condition, control) pairs given: AUC over blocks from ``first_game``, mean shift,
     Hodges-Lehmann shift with its ``level`` interval, one-sided Mann-Whitney (condition >
-    control) and Holm's correction over all the pairs (issue 15's protocol)."""
+    control) and Holm's correction over all the pairs (docs/dreams-that-pay.md's protocol)."""
     pairs = contrast_pairs(control, list(runs))
     for k in {x for pair in pairs for x in pair}:
         if k not in runs:

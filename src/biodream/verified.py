@@ -1,4 +1,4 @@
-"""The one verified loader of a run directory's trained state (issue 27).
+"""The one verified loader of a run directory's trained state.
 
 A run directory is untrusted input. :func:`trained_tensors` gives the weights of a run
 only once they are checked: ``config.json`` a regular, bounded file that

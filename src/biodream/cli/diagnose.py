@@ -30,7 +30,7 @@ def add_parser(sub) -> None:
     dg.add_argument(
         "--counterfactual",
         action="store_true",
-        help="instead: what the model knows of the counterfactual (issue 25): from real states "
+        help="instead: what the model knows of the counterfactual: from real states "
         "of fresh games (emulator cloned), each action then the policy for k steps in the "
         "emulator and in the model; writes counterfactual.csv/.npz (--games default 10)",
     )

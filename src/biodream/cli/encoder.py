@@ -71,7 +71,7 @@ def add_parser(sub) -> None:
 
 
 def _add_recipe_options(et: argparse.ArgumentParser) -> None:
-    """The recipe's finer options (before issue 28 only in a second entry point)."""
+    """The recipe's finer options."""
     et.add_argument(
         "--held-out",
         type=positive,

@@ -1,4 +1,4 @@
-"""``phases.dream_baseline``: a running reward baseline in dreams and plans (issue 15).
+"""``phases.dream_baseline``: a running reward baseline in dreams and plans.
 
 The evidence of an imagined step gets r - b (or (r - b) / σ with
 ``phases.dream_baseline_scale``), :func:`biodream.plasticity.reward_baseline`; b and σ² are

@@ -1,5 +1,5 @@
-"""``phases.dream_branch``: short dreams branched from real states after each game (issue 15;
-MBPO-like). Each starts at an agent step j drawn uniformly among the game's; both networks
+"""``phases.dream_branch``: short dreams branched from real states after each game
+(MBPO-like). Each starts at an agent step j drawn uniformly among the game's; both networks
 replay the game's real inputs before it without learning (:func:`branch_start`), then
 T_branch imagined steps (as a dream: e reset, clip and the variants' step rules as the dream
 options say), F from 0, and an agent update (:func:`branch`). What moves ξ and gives the

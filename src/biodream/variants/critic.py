@@ -1,4 +1,4 @@
-"""``agent.critic`` (issue 15 variant 4): a value V = R^V s̄ (R^V from 0) that the agent's
+"""``agent.critic``: a value V = R^V s̄ (R^V from 0) that the agent's
 evidence keeps per step, learning by TD(λ_V) from every real game, from game 0: one Adam
 ascent step on R^V along Σ_t δ_t z_t of the game's steps
 (:meth:`biodream.plasticity.PolicyEvidence.value_gradient`). Checkpointed under

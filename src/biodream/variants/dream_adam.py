@@ -1,4 +1,4 @@
-"""``agent.dream_adam`` (issue 15): dream updates on their own Adam state (the same W^A and
+"""``agent.dream_adam``: dream updates on their own Adam state (the same W^A and
 R^π, their own moments), checkpointed under ``agent.dream.<name>.adam.*``."""
 
 from __future__ import annotations

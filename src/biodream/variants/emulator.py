@@ -1,4 +1,4 @@
-"""``phases.branch_dynamics=emulator`` and ``phases.branch_reward=emulator`` (issue 25, the
+"""``phases.branch_dynamics=emulator`` and ``phases.branch_reward=emulator`` (the
 ceiling of dreaming, :mod:`biodream.ceiling`): a branched dream's source (the ``source``
 hook) that runs the real emulator, restored (RNG included) to its state at the branch start
 and stepped on the agent's actions. With the emulator's dynamics it moves ξ; with its reward

@@ -1,5 +1,5 @@
 """``phases.dream_gate``: a dream updates the agent only while the model's recent awake error
-is below its running median (issue 15). The errors of every game so far are checkpointed
+is below its running median. The errors of every game so far are checkpointed
 (``dream.gate_errors``)."""
 
 from __future__ import annotations

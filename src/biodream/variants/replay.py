@@ -1,4 +1,4 @@
-"""``phases.replay_updates``: the equal-update control of issue 15 (b): after each game's
+"""``phases.replay_updates``: an equal-update control for dreaming: after each game's
 update (from start_learn on), n more agent updates from the game's own evidence G again, as
 a dream's update would be; no model use."""
 

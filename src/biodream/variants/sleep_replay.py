@@ -1,6 +1,6 @@
 """``model.sleep_replay``: after each real game and before its dreams, K more passes of the
-world model's own learning rule over the game's real transitions (issue 25, "more model
-updates per real step from a replay of the game's transitions during sleep").
+world model's own learning rule over the game's real transitions (more model
+updates per real step, from a replay of the game's transitions during sleep).
 
 Each pass resets the model and steps it on the game's inputs (c_a onehot(a_t), ξ_in,t) as
 the awake game did, with the targets Δξ*_t = ξ_t+1 - ξ_t and r*_t = r_trace r*_t-1 + r_t

@@ -1,5 +1,5 @@
 """``phases.dream_stop_out_of_play``: from the step where a realization's ball, having been
-in play, is out of play, its dreamed steps count no more: no evidence, no r to Σ r (issue 15)."""
+in play, is out of play, its dreamed steps count no more: no evidence, no r to Σ r."""
 
 from __future__ import annotations
 

@@ -420,8 +420,8 @@ BOXING_ACTIONS = tuple(
 
 BOXING_ENCODER_ARCH = "conv"
 """The Boxing world's default encoder architecture (world option ``encoder_arch``): the
-convolutional autoencoder, the one that meets issue 16's held-out target
-(docs/results/boxing-encoder/README.md); ``paper`` is the paper's fully connected one."""
+convolutional autoencoder, the one that meets the held-out target of
+docs/results/boxing-encoder/README.md; ``paper`` is the paper's fully connected one."""
 
 
 def default_encoder_dir(arch: str = BOXING_ENCODER_ARCH) -> Path:

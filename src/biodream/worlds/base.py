@@ -128,8 +128,8 @@ class World(ABC):
 
     def clone_state(self) -> Any:
         """The state of the environment now, random streams included, to go back to with
-        :meth:`restore_state` in this process (the ceiling dreams of issue 25 branch from
-        it); default: :meth:`get_state`'s bytes."""
+        :meth:`restore_state` in this process (the ceiling dreams, :mod:`biodream.ceiling`,
+        branch from it); default: :meth:`get_state`'s bytes."""
         return self.get_state()
 
     def restore_state(self, state: Any) -> None:

@@ -1,7 +1,7 @@
-"""Issue 29: the Python API page, --version / --json / python -m biodream, and the small
-faults a new user met (status of committed data, compare --against, dream --from-step,
-diagnose's warning, list's width, the reward.png legend, the encoder's default folder,
-packaging)."""
+"""What a new user meets first: the Python API page (docs/api.md), --version / --json /
+python -m biodream, and the small faults met there (status of committed data, compare
+--against, dream --from-step, diagnose's warning, list's width, the reward.png legend, the
+encoder's default folder, packaging)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    out = tmp_path_factory.mktemp("i29") / "run"
+    out = tmp_path_factory.mktemp("new_user") / "run"
     p = biodream("train", "--preset", "debug", "--no-progress", "-B", "2", "--games", "4",
                  "--out", str(out))  # fmt: skip
     assert p.returncode == 0, p.stderr
