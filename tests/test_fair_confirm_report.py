@@ -225,3 +225,26 @@ def test_no_verdict_from_a_missing_condition_or_too_few_games(report, tmp_path, 
     code, out = run(report, short, more, capsys)
     assert code == 1 and "no verdict" in out
     assert not (short / "stats.csv").exists()
+
+
+def test_the_panel_plugin_registers_the_choice(tmp_path):
+    """panel.py (``biodream --plugin``) registers report.py's panel of choose.txt; without a
+    choice it fails in one line and nothing runs."""
+    import shutil
+
+    from conftest import biodream, one_line
+
+    study = tmp_path / "fair-confirm"
+    study.mkdir()
+    for name in ("panel.py", "report.py"):
+        shutil.copy(SCRIPT.parent / name, study / name)
+    line = one_line(biodream("--plugin", study / "panel.py", "list"))
+    assert "has not chosen yet" in line
+    (tmp_path / "fair-screening").mkdir()
+    write_choice(tmp_path / "fair-screening" / "choose.txt")
+    p = biodream("--plugin", study / "panel.py", "reproduce", "fair-confirm", "--status",
+                 "--out", tmp_path / "runs")  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    for label in CHOSEN.values():
+        assert label in p.stdout
+    assert f"0/{2000}" in p.stdout and not (tmp_path / "runs").exists()

@@ -9,6 +9,7 @@ The names a notebook needs (docs/api.md)::
     run.metrics.reward, run.plot(), run.dream_env(0)
     biodream.load_run("runs/main")
     biodream.register_variant("mine", make, defaults)   # a variant of your own
+    biodream.register_panel(biodream.Panel(...))         # a panel of your own
 
 
 They are imported on first use, so ``import biodream`` stays cheap. Importing biodream
@@ -38,6 +39,8 @@ _EXPORTS = {
     "DreamEnv": "biodream.interop.dream_env",
     "Variant": "biodream.hooks",
     "register_variant": "biodream.variants",
+    "Panel": "biodream.panels",
+    "register_panel": "biodream.experiments",
 }
 """Exported name → the module that defines it (imported when the name is first used)."""
 

@@ -21,6 +21,8 @@ from typing import Any
 from biodream import figures, stats
 from biodream.config import Config
 from biodream.panels import (
+    BUILTIN_PANELS,
+    PANELS,
     ExperimentError,
     Panel,
     condition_config,
@@ -58,6 +60,27 @@ from biodream.scheduling import (
 )
 from biodream.training import check_sizes
 from biodream.worlds import check_world
+
+
+def register_panel(panel: Panel) -> Panel:
+    """Add a panel of your own (a :class:`Panel`: conditions as label → ``--set``
+    overrides, realizations, games, the figure that draws it), so that ``biodream
+    reproduce NAME``, ``--status``, ``figure`` and ``list`` know it. Registered from your
+    own file, which the command line imports with ``biodream --plugin FILE``. Registering
+    a name again replaces it; a built-in panel's name is refused. Returns ``panel``."""
+    if not isinstance(panel, Panel):
+        raise TypeError(f"register_panel: a biodream.Panel, not {type(panel).__name__}")
+    if panel.name in BUILTIN_PANELS:
+        raise ValueError(f"register_panel: {panel.name!r} is a built-in panel's name")
+    if not panel.conditions:
+        raise ValueError(f"register_panel: panel {panel.name!r} has no condition")
+    if panel.plot not in figures.PLOTS:
+        raise ValueError(
+            f"register_panel: panel {panel.name!r}: unknown plot {panel.plot!r} "
+            f"(valid: {', '.join(sorted(figures.PLOTS))})"
+        )
+    PANELS[panel.name] = panel
+    return panel
 
 
 def run_panel(panel: Panel, out: Path, **options: Any) -> Path:

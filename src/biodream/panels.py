@@ -649,6 +649,9 @@ PANELS: dict[str, Panel] = {
 }
 """Every panel of ``shared/EXPERIMENTS.md``, by name."""
 
+BUILTIN_PANELS = frozenset(PANELS)
+"""The names of the panels biodream defines (a user's panel may not take one)."""
+
 
 def get_panel(name: str) -> Panel:
     try:
