@@ -82,11 +82,18 @@ def power_n(sd: float) -> tuple[int, int, float]:
     return n_formula, n, hits / sims
 
 
+def finished(cell: Path) -> bool:
+    """A cell run as one (its ``DONE``) or in parts (every ``part<k>/`` with its ``DONE``;
+    their realizations are counted below)."""
+    parts = [p for p in stats.run_parts(cell) if p != cell]
+    return (cell / "DONE").exists() or (bool(parts) and all((p / "DONE").exists() for p in parts))
+
+
 def main(root: Path = HERE) -> int:
     panel = fair_screening()
     grid = panel.extra["grid"]
     dirs = condition_dirs(panel, root)
-    missing = [k for k, d in dirs.items() if not (d / "DONE").exists()]
+    missing = [k for k, d in dirs.items() if not finished(d)]
     if missing:
         print(f"{len(missing)} of {len(dirs)} cells not finished: {', '.join(missing)}")
         return 1
