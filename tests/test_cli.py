@@ -444,6 +444,8 @@ def test_speed_benchmarks_smoke(tmp_path):
     assert "pong-pixels:" in script("world_step.py", "--steps", "5")
     out = script("branch_warmup.py", "--games", "1", "--rounds", "1", "--realizations", "1")
     assert "one pass per game:" in out and "ratio:" in out
+    out = script("dream_cost.py", "--realizations", "1", "--games", "2", "--late", "1")
+    assert "dreams / (b) 10 equal updates, late:" in out and "ratio if the dreams" in out
     from biodream.worlds.encoder_training import EncoderRecipe, train_encoder
 
     enc = tmp_path / "enc"

@@ -33,7 +33,7 @@ EXPECTED = {
     "fig1c", "fig1d", "fig2a", "fig2b", "fig2c", "fig2d", "fig2e", "fig3b", "fig3c",
     "fig3d", "pong-pixels", "fig4a", "fig4b", "dream-variants", "dream-readouts", "dream-critic",
     "dream-confirm", "ceiling-screening", "learner-sweep", "dynapse", "dynapse-confirm",
-    "ceiling-confirm",
+    "ceiling-confirm", "fair-screening",
 }  # fmt: skip
 
 
@@ -43,6 +43,7 @@ def test_every_panel_of_experiments_md_is_declared():
     assert {n for n, p in PANELS.items() if not p.paper} == {
         "dream-variants", "dream-readouts", "dream-critic", "dream-confirm",
         "ceiling-screening", "learner-sweep", "dynapse", "dynapse-confirm", "ceiling-confirm",
+        "fair-screening",
     }  # fmt: skip
     here = Path(__file__).resolve().parents
     docs = [p / "shared" / "EXPERIMENTS.md" for p in (here[1], here[2])]
