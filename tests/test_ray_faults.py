@@ -426,3 +426,18 @@ def test_driver_loss_then_reproduce_again_finishes_with_the_same_numbers(
         if 0 < kept[c] < GAMES:  # (one that finished before the kill is not trained again)
             assert sessions(out / c)[-1] == kept[c], c  # resumed from the checkpoint
     same_as_reference(out, reference)
+
+
+def test_a_plugin_reaches_the_clusters_workers(cluster, tmp_path):
+    """``--plugin``: the cluster was started without it (its workers' environment lacks
+    BIODREAM_PLUGINS), and the tasks still import the user's variant (``runtime_env``)."""
+    plugin = Path(__file__).resolve().parents[1] / "examples" / "my_variant.py"
+    out = tmp_path / "sweep"
+    p = subprocess.run(
+        [*BIODREAM, "--plugin", str(plugin), "sweep", "--backend", "ray", "--address",
+         cluster.address, "-j", "2", "--preset", "debug", "-B", "1", "--games", "2",
+         "--no-progress", "--grid", "variants.real_baseline.decay=0.5,0.8", "--out", str(out)],
+        capture_output=True, text=True, env=ENV, timeout=WAIT,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert all((out / f"variants.real_baseline.decay={d}" / "DONE").exists() for d in (0.5, 0.8))
