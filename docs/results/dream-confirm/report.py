@@ -19,7 +19,16 @@ docs/dreams-that-pay.md:
   and the final reward (mean of the last 250 games, mean ± s.e.m. over realizations).
 
 The report refuses a verdict until all five conditions hold 30 realizations × 2000 games, each
-with the panel's own config (realizations 100-129, the condition's options).
+with the panel's own config as it was pre-registered (realizations 100-129, the condition's
+options, the `authors` preset of commit afc5ad6 that the runs came from).
+
+Changed on 2026-12-25, after the verdict, only in what the config check compares with: it
+compared the runs with today's panel config, and the `authors` preset has since followed SPEC
+§6b (four entries the preset of afc5ad6 did not set), so it refused the committed runs as "not
+the pre-registered config". It now compares with :func:`pre_registered_config`, today's panel
+config with those four entries back at the class defaults that the preset of afc5ad6 left them
+at (`SPEC_6B_UNDONE`); every other field must still match. Its output on the committed data is
+unchanged (report.txt).
 """
 
 from __future__ import annotations
@@ -30,7 +39,7 @@ from pathlib import Path
 from biodream import stats
 from biodream.config import Config, load_config
 from biodream.figures import FigureError, run_config
-from biodream.panels import condition_config, condition_dirs, get_panel
+from biodream.panels import Panel, condition_config, condition_dirs, get_panel
 from biodream.scheduling import config_differences
 from biodream.stats import StatsError
 
@@ -43,6 +52,20 @@ IGNORED = ("device", "checkpoint_every", "record")
 PIECE = ("realization_offset", "realizations")
 """Fields in which the ``part<k>/`` pieces of a condition differ from its config."""
 GAMES_PER_INTERACTION = 1 / 100  # 100 agent steps per Pong game (SPEC: T = 100)
+SPEC_6B_UNDONE = {
+    "agent": {"start_learn": 50, "update_every_episode": False},
+    "model": {"zero_diag": True},
+    "phases": {"reset_noops": None},
+}
+"""The `authors` preset's SPEC §6b entries (added after the confirmation ran) set back to the
+class defaults, the values of the `authors` preset at afc5ad6, where the preset set only the
+four dream options of SPEC §6a (`git show afc5ad6:src/biodream/config.py`)."""
+
+
+def pre_registered_config(panel: Panel, label: str) -> Config:
+    """The config condition ``label`` was pre-registered with: the panel's condition as
+    registered, on the `authors` preset of afc5ad6 (today's with :data:`SPEC_6B_UNDONE`)."""
+    return condition_config(panel, label, updates=SPEC_6B_UNDONE)
 
 
 def config_problems(cond_dir: Path, wanted: Config) -> list[str]:
@@ -71,7 +94,7 @@ def main(root: Path) -> int:
     for label, d in dirs.items():
         try:
             m = stats.load_metrics(d)
-            differs = config_problems(d, condition_config(panel, label))
+            differs = config_problems(d, pre_registered_config(panel, label))
         except (StatsError, FigureError, OSError, ValueError):
             unfinished.append(label)  # not started, or no metrics yet
             continue
