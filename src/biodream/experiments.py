@@ -14,7 +14,7 @@ import shutil
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import AbstractContextManager, ExitStack
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -101,23 +101,37 @@ def run_panel(panel: Panel, out: Path, **options: Any) -> Path:
     return out
 
 
+@dataclass(frozen=True)
+class PanelRun:
+    """How :func:`run_panels` makes each condition's config and runs the trainings.
+
+    Sizes and config: ``realizations``, ``games``, ``preset`` (None: each panel's own),
+    ``extra_overrides`` (``--set``), typed ``updates``, ``device``. The pool: ``jobs``
+    workers, ``progress`` bars, ``backend`` (``local`` or ``ray``, at ``address``),
+    TensorBoard scalars into ``tensorboard``, ``order`` (``longest`` first, or ``listed``),
+    ``parts`` (each condition still to train split into this many ``part<k>/`` runs)."""
+
+    realizations: int | None = None
+    games: int | None = None
+    preset: str | None = None
+    extra_overrides: Sequence[str] = ()
+    updates: Mapping[str, Any] | None = None
+    device: str = "cpu"
+    jobs: int = 1
+    progress: bool = True
+    backend: str = "local"
+    address: str | None = None
+    tensorboard: Path | None = None
+    order: str = "longest"
+    parts: int | None = None
+
+
 def run_panels(
     panels: Sequence[tuple[Panel, Path]],
     shared_root: Path | None,
-    realizations: int | None = None,
-    games: int | None = None,
-    preset: str | None = None,
-    extra_overrides: Sequence[str] = (),
-    jobs: int = 1,
-    device: str = "cpu",
-    progress: bool = True,
-    backend: str = "local",
-    address: str | None = None,
-    tensorboard: Path | None = None,
-    order: str = "longest",
-    updates: Mapping[str, Any] | None = None,
     recorded: Path | None = None,
-    parts: int | None = None,
+    options: PanelRun | None = None,
+    **fields: Any,
 ) -> list[Path]:
     """:func:`run_panel` for several panels (panel, out) in one pool of ``jobs`` workers.
 
@@ -130,15 +144,24 @@ def run_panels(
     ``parts``: split each condition still to train into this many ``part<k>/`` runs (pieces
     of a long condition that each fit a session), instead of as many as keep ``jobs`` busy.
     ``order="longest"``: the longest trainings start first; ``"listed"``: in the order of
-    ``panels`` and of each panel's conditions.  Every panel is drawn at the end.  Returns
-    the output dirs.
+    ``panels`` and of each panel's conditions.  Every panel is drawn at the end.  The
+    other options are :class:`PanelRun`'s: ``options``, or its fields as keywords
+    (``games=2, progress=False``).  Returns the output dirs.
     """
-    if order not in ("longest", "listed"):
-        raise ExperimentError(f"order {order!r} (valid: longest, listed)")
+    o = replace(options or PanelRun(), **fields)
+    if o.order not in ("longest", "listed"):
+        raise ExperimentError(f"order {o.order!r} (valid: longest, listed)")
     all_configs = [  # every config checked before any folder is made
         {
             label: condition_config(
-                panel, label, realizations, games, preset, extra_overrides, device, updates
+                panel,
+                label,
+                o.realizations,
+                o.games,
+                o.preset,
+                o.extra_overrides,
+                o.device,
+                o.updates,
             )
             for label in panel.conditions
         }
@@ -166,13 +189,13 @@ def run_panels(
                 root = Path(recorded) if len(panels) == 1 else Path(recorded) / panel.name
                 records = condition_dirs(panel, root)
                 dirs = condition_dirs(panel, Path(out))
-                import_recorded(configs, dirs, records, progress)
+                import_recorded(configs, dirs, records, o.progress)
                 for label, d in dirs.items():  # each run is recorded there once it finishes
                     keep[d.resolve()] = ({label: d}, {label: records[label]})
         outs = _run_locked(
-            panels, all_configs, finished, jobs, progress, order, backend, address, tensorboard,
+            panels, all_configs, finished, o,
             [panel for (panel, _), d in zip(panels, drawn, strict=True) if d], shared_root,
-            parts, _recorder(keep),
+            _recorder(keep),
         )  # fmt: skip
         for dirs, records in keep.values():  # and the runs copied from another panel's
             save_records(dirs, records)
@@ -319,30 +342,24 @@ def _run_locked(
     panels: Sequence[tuple[Panel, Path]],
     all_configs: list[dict[str, Config]],
     finished: dict[str, Path],
-    jobs: int,
-    progress: bool,
-    order: str,
-    backend: str,
-    address: str | None,
-    tensorboard: Path | None,
+    o: PanelRun,
     drawn: Sequence[Panel] = (),
     shared_root: Path | None = None,
-    parts: int | None = None,
     on_done: Callable[[Path], None] | None = None,
 ) -> list[Path]:
     plans = []
     for (panel, out), configs in zip(panels, all_configs, strict=True):
         dirs = condition_dirs(panel, out)
-        reuse_finished(configs, dirs, finished, progress)
+        reuse_finished(configs, dirs, finished, o.progress)
         plans.append((panel, configs, dirs))
     # distinct trainings still to run (a condition two panels share counts once)
     n_pending = len({run_key(c[lb]) for _, c, d in plans for lb in pending_conditions(c, d)})
-    n_parts = parts or (math.ceil(jobs / n_pending) if n_pending else 1)
+    n_parts = o.parts or (math.ceil(o.jobs / n_pending) if n_pending else 1)
     tasks: list[tuple[Config, Path]] = []
     copies: list[tuple[Path, Path]] = []
     first: dict[str, Path] = {}
     for panel, configs, dirs in plans:
-        todo, skipped = plan_tasks(configs, dirs, jobs, n_parts)
+        todo, skipped = plan_tasks(configs, dirs, o.jobs, n_parts)
         n_shared = 0
         for cfg, d in todo:
             if run_key(cfg) in first:
@@ -351,16 +368,16 @@ def _run_locked(
             else:
                 first[run_key(cfg)] = d
                 tasks.append((cfg, d))
-        if progress and panel not in drawn:  # a drawn panel said what it is drawn from
+        if o.progress and panel not in drawn:  # a drawn panel said what it is drawn from
             shared = f", {n_shared} shared with a panel above" if n_shared else ""
             print(
                 f"{panel.name}: {len(todo) - n_shared} training run(s){shared}, "
                 f"{skipped} condition(s) already done",
                 flush=True,
             )
-    if order == "longest":
+    if o.order == "longest":
         tasks.sort(key=lambda t: -training_cost(t[0]))
-    execute_tasks(tasks, jobs, progress, backend, address, tensorboard, on_done)
+    execute_tasks(tasks, o.jobs, o.progress, o.backend, o.address, o.tensorboard, on_done)
     for src, dst in copies:
         copy_run(src, dst)
     for (panel, out), configs in zip(panels, all_configs, strict=True):

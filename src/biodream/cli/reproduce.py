@@ -34,6 +34,15 @@ def add_parser(sub) -> None:
         "statistics. Several panels share one pool of --jobs workers, longest "
         "trainings first. `biodream list` shows the panels.",
     )
+    _what(r.add_argument_group("what to run"))
+    _schedule(r.add_argument_group("how it runs"))
+    _look(r.add_argument_group("train nothing, look"))
+    add_backend_options(r)
+    add_run_options(r, "no progress bars", world=False)
+
+
+def _what(r) -> None:
+    """The panel(s), their sizes and folder, and which conditions."""
     r.add_argument(
         "panel",
         nargs="+",
@@ -59,13 +68,6 @@ def add_parser(sub) -> None:
         "with several panels, the directory that holds one folder per panel (default runs)",
     )
     r.add_argument(
-        "--no-reuse",
-        action="store_true",
-        help="train every condition here: never copy a finished run with the same config from "
-        "another panel's folder beside --out (conditions two panels of this command share "
-        "still train once)",
-    )
-    r.add_argument(
         "--only",
         type=name_list,
         default=[],
@@ -80,6 +82,17 @@ def add_parser(sub) -> None:
         metavar="COND[,COND]",
         help="do not run these conditions",
     )
+
+
+def _schedule(r) -> None:
+    """Reuse, order, parts and committed records of the trainings."""
+    r.add_argument(
+        "--no-reuse",
+        action="store_true",
+        help="train every condition here: never copy a finished run with the same config from "
+        "another panel's folder beside --out (conditions two panels of this command share "
+        "still train once)",
+    )
     r.add_argument(
         "--order",
         choices=["longest", "listed"],
@@ -87,24 +100,6 @@ def add_parser(sub) -> None:
         help="which trainings start first: the longest (the pool ends soonest), or the "
         "panels' and their conditions' order as given (the studies list their controls first, "
         "so pairs finish together when a pool must stop before the end)",
-    )
-    r.add_argument(
-        "--status",
-        action="store_true",
-        help="train nothing: show how far each condition is in --out (done, running, stopped, "
-        "games, hours trained, an estimate of the hours of one core left at its recent CPU pace) "
-        "and, with --recorded, which runs are committed there",
-    )
-    r.add_argument("--json", action="store_true", help="with --status: print it as JSON")
-    r.add_argument(
-        "--recorded",
-        default=None,
-        metavar="DIR",
-        help="committed records of finished runs (DONE, config.json, metrics.csv; no weights), "
-        "e.g. docs/results/<panel>: a condition (or part<k>/ run) recorded there with the config "
-        "wanted is copied into --out and not trained again, and each run that finishes here is "
-        "recorded there at once (with several panels, DIR holds one folder per panel), so a "
-        "protocol longer than a session goes on from what was committed",
     )
     r.add_argument(
         "--parts",
@@ -116,6 +111,28 @@ def add_parser(sub) -> None:
         "(default: as many as keep --jobs busy)",
     )
     r.add_argument(
+        "--recorded",
+        default=None,
+        metavar="DIR",
+        help="committed records of finished runs (DONE, config.json, metrics.csv; no weights), "
+        "e.g. docs/results/<panel>: a condition (or part<k>/ run) recorded there with the config "
+        "wanted is copied into --out and not trained again, and each run that finishes here is "
+        "recorded there at once (with several panels, DIR holds one folder per panel), so a "
+        "protocol longer than a session goes on from what was committed",
+    )
+
+
+def _look(r) -> None:
+    """Options that train nothing: the status of --out, or its records saved."""
+    r.add_argument(
+        "--status",
+        action="store_true",
+        help="train nothing: show how far each condition is in --out (done, running, stopped, "
+        "games, hours trained, an estimate of the hours of one core left at its recent CPU pace) "
+        "and, with --recorded, which runs are committed there",
+    )
+    r.add_argument("--json", action="store_true", help="with --status: print it as JSON")
+    r.add_argument(
         "--save-records",
         default=None,
         metavar="DIR",
@@ -123,8 +140,6 @@ def add_parser(sub) -> None:
         "weights) of every finished condition or part<k>/ run in --out to DIR (e.g. "
         "docs/results/<panel>), to commit and read back with --recorded",
     )
-    add_backend_options(r)
-    add_run_options(r, "no progress bars", world=False)
 
 
 def _recorded_dir(path: str | None) -> Path | None:
