@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import torch
@@ -32,6 +32,51 @@ from .system import (  # noqa: F401  (re-exported: the old names stay importable
     System,
 )
 from .worlds.base import World, step_all
+
+if TYPE_CHECKING:
+    from .config import Config
+
+
+class Schedule(NamedTuple):
+    """When the agent learns around one real game (:func:`update_schedule`)."""
+
+    learning: bool
+    """game >= ``agent.start_learn``: the game's evidence counts, it plans, it dreams."""
+    awake_pg: bool
+    """The awake game's policy gradient: learning and ``agent.learn_awake``."""
+    inherit: bool
+    """The game keeps its traces F for the dreams that inherit them (SPEC §6a.2)."""
+    n_fut: int
+    """Planning horizon this game (0: no planning before start_learn)."""
+    plan_pg: bool
+    """Planning's evidence updates the agent (``agent.learn_dream``)."""
+    dreams: bool
+    """Dreams may follow the game: from start_learn, or from game 0 where the paper's
+    dreams take SPEC §6b.1's steps on G = 0 (``update_every_episode``)."""
+    dream_pg: bool
+    """A dream's policy gradient: learning and ``agent.learn_dream``."""
+    empty_step: bool
+    """An Adam step on G = 0 where an episode gives no evidence (SPEC §6b.1:
+    ``agent.update_every_episode``; after an awake game from game 1 on, after every dream)."""
+
+
+def update_schedule(game: int, cfg: Config) -> Schedule:
+    """What the agent's updates do around real game ``game`` under ``cfg``: the one place
+    where start_learn, learn_awake/learn_dream and SPEC §6b.1's empty steps are decided
+    (awake, dream, branched dreams and planning read it). Variants add to it by their hooks
+    (``wants_evidence``, ``more_dreams``, ``dream_mask``)."""
+    a, ph = cfg.agent, cfg.phases
+    on = game >= a.start_learn
+    return Schedule(
+        learning=on,
+        awake_pg=on and a.learn_awake,
+        inherit=on and a.learn_dream and ph.n_dreams > 0 and not ph.dream_reset_traces,
+        n_fut=ph.n_fut if on else 0,
+        plan_pg=a.learn_dream,
+        dreams=on or bool(ph.n_dreams and a.update_every_episode),
+        dream_pg=on and a.learn_dream,
+        empty_step=a.update_every_episode,
+    )
 
 
 def _u(u: torch.Tensor | None, t: int) -> torch.Tensor | None:
@@ -144,7 +189,7 @@ class _Planner:
         self.system, self.hooks, self.game = system, hooks, game
         self.n_fut, self.every = n_fut, 2 * n_fut
         n_plans = (system.cfg.phases.T - 1) // self.every if n_fut else 0
-        learn = n_plans and system.cfg.agent.learn_dream
+        learn = n_plans and update_schedule(game, system.cfg).plan_pg
         self.ev = system.evidence(n_plans * n_fut, hooks.value_fn) if learn else None
         self.on = bool(n_plans) and (self.ev is not None or rec.active)
         self.t: list[int] = []
@@ -213,13 +258,12 @@ def awake(
     """
     cfg, ph = system.cfg, system.cfg.phases
     rec = NullRecorder() if rec is None else rec
-    on = game >= cfg.agent.start_learn
-    learn_awake = on and cfg.agent.learn_awake
+    when = update_schedule(game, cfg)
+    on, learn_awake, inherit = when.learning, when.awake_pg, when.inherit
     # a dream that inherits F (SPEC §6a.2) needs the game's traces even without awake PG
-    inherit = on and cfg.agent.learn_dream and ph.n_dreams > 0 and not ph.dream_reset_traces
     wants = learn_awake or inherit or hooks.wants_evidence(on)
     ev = system.evidence(ph.T, hooks.value_fn) if wants else None
-    planner = _Planner(system, hooks, game, ph.n_fut if on else 0, rec)
+    planner = _Planner(system, hooks, game, when.n_fut, rec)
     kept = _Kept(hooks.keeps(on))
     xi, stats = _play(system, game, ev, planner, kept, rec)
     result = stats.result()
@@ -228,7 +272,7 @@ def awake(
     sources = [e for e in (ev if learn_awake else None, planner.ev) if e is not None]
     if sources:
         system.agent.update(*_sum_evidence(sources))
-    elif cfg.agent.update_every_episode and game >= 1:  # SPEC §6b.1: G = 0, still a step
+    elif when.empty_step and game >= 1:  # SPEC §6b.1: G = 0, still a step
         system.agent.update_on_nothing()
     hooks.after_game(system, ev, result, on)
     rec.frame(system.worlds[0])
@@ -435,13 +479,14 @@ def dream(
     game: int,
     k: int,
     rec: NullRecorder | None = None,
-    learning: bool = True,
+    learning: bool | None = None,
     carry: Carry | None = None,
 ) -> Dreamt:
     """Dream k after game ``game``: a start (``phases.dream_init``) with T_warmup warm-up steps
     without learning, then T_dream imagined steps; update the agent at the end (SPEC §6, §6a).
     ``learning`` false (a game before start_learn): no evidence, and the update on G = 0 that
-    ``agent.update_every_episode`` asks for (SPEC §6b.1). ``carry``: what the game (or the
+    ``agent.update_every_episode`` asks for (SPEC §6b.1); None: as :func:`update_schedule`
+    says for ``game``. ``carry``: what the game (or the
     dream before) handed on, the traces F a dream inherits (``phases.dream_reset_traces``
     false; None: F from 0). ``hooks``: the run's variants."""
     cfg, ph = system.cfg, system.cfg.phases
@@ -458,7 +503,10 @@ def dream(
         xi0, env_steps = _real_start(system, u_ms, rec)
     else:
         xi0, env_steps = _imagined_start(system, game, k, u_as, u_ms, rec), np.zeros(system.B)
-    ev = system.evidence(ph.T_dream, hooks.value_fn) if cfg.agent.learn_dream and learning else None
+    when = update_schedule(game, cfg)
+    if learning is not None:  # a caller's own choice (a dream after the last game)
+        when = when._replace(dream_pg=learning and cfg.agent.learn_dream)
+    ev = system.evidence(ph.T_dream, hooks.value_fn) if when.dream_pg else None
     inherit = ev is not None and not ph.dream_reset_traces
     F0 = None if carry is None else carry.F
     if ev is not None and inherit and F0 is not None:
@@ -466,7 +514,7 @@ def dream(
     u = Uniforms(u_act, u_as, u_ms, ph.T_warmup)
     traj, ret = imagine(system, hooks, xi0, ev, u, rec, dreaming=True)
     F = F0 if ev is None else _dream_update(system, hooks, ev, F0)
-    if ev is None and cfg.agent.update_every_episode:
+    if ev is None and when.empty_step:
         system.agent.update_on_nothing(mask=hooks.dream_mask(), opt=hooks.optimizer(dream=True))
     rec.final(system, traj[:, -1])
     rec.weights(system, suffix=".end")

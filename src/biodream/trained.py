@@ -143,5 +143,5 @@ def watched_game(run_dir: Path, realization: int = 0, cfg: Config | None = None)
     system, source = trained_system(run_dir, one, b)
     real, imagined, hooks = Recorder(), Recorder(), variants.build(system)
     carry = awake(system, hooks, cfg.games, real).carry
-    dream(system, hooks, cfg.games, 0, imagined, carry=carry)
+    dream(system, hooks, cfg.games, 0, imagined, learning=True, carry=carry)
     return WatchedGame(one, system, source, cfg.games, real, imagined)

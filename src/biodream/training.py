@@ -32,7 +32,7 @@ from .checkpoints import (  # noqa: F401  (re-exported: the old names stay impor
 from .config import Config
 from .hooks import Variants
 from .networks import STATE_TENSORS
-from .phases import GameResult, Streams, System, awake, dream
+from .phases import GameResult, Streams, System, awake, dream, update_schedule
 from .recording import Recorder
 from .runs import INTEGER_METRICS, RunDir, RunError, lock_run, metrics_columns
 from .safe_io import memory_limit
@@ -170,22 +170,21 @@ def play_game(system: System, hooks: Variants, game: int, run: RunDir | None = N
     res = awake(system, hooks, game, rec)
     if rec is not None and records is not None:
         rec.save(records / f"game_{game}.npz", root)
-    learning = game >= cfg.agent.start_learn
-    early = ph.n_dreams and cfg.agent.update_every_episode  # dreams from game 0 (SPEC §6b.1)
-    if not ((ph.n_dreams or hooks.more_dreams) and (learning or early)):
+    when = update_schedule(game, cfg)
+    if not ((ph.n_dreams or hooks.more_dreams) and when.dreams):
         return res, None
     dream_ret = np.zeros(cfg.realizations)
     res.dream_env_steps = np.zeros(cfg.realizations, np.int64)
     carry = res.carry
     for k in range(ph.n_dreams):
         drec = Recorder() if records is not None and k == 0 else None
-        d = dream(system, hooks, game, k, drec, learning=learning, carry=carry)
+        d = dream(system, hooks, game, k, drec, carry=carry)
         carry = carry._replace(F=d.F)
         dream_ret += d.ret
         res.dream_env_steps += d.env_steps.astype(np.int64)
         if drec is not None and records is not None:
             drec.save(records / f"dream_{game}.npz", root)
-    if learning:  # e.g. short dreams from real states (phases.dream_branch)
+    if when.learning:  # e.g. short dreams from real states (phases.dream_branch)
         hooks.dream_more(system, game, carry, res, dream_ret)
     return res, dream_ret
 
