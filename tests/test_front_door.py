@@ -210,6 +210,21 @@ def test_cartpole_plays_by_default(tmp_path):
     assert all(float(r["reward"]) == int(r["steps"]) for r in rows)  # +1 per step
     cfg = C.load_config(str(out / "config.json"))
     assert cfg.phases.T_startup == 0 and cfg.agent.start_learn == 0  # the world's defaults
+    # and the agent learns from game 0: its weights are not those of the same run with its
+    # learning off (same seed, same initial weights). Whether CartPole's reward then rises
+    # is another matter: with the paper's rule it does not in 20 games (getting-started).
+    off = tmp_path / "off"
+    p = biodream_here("train", "--world", "gym:CartPole-v1", "--games", "20", "-B", "2",
+                      "--no-progress", "--set", "agent.N=100", "--set", "model.N=100",
+                      "--set", "agent.learn_awake=false", "--set", "agent.learn_dream=false",
+                      "--out", off)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    from biodream.checkpoints import load_weights
+
+    learned = load_weights(out / "weights.safetensors")
+    frozen = load_weights(off / "weights.safetensors")
+    assert not (learned["agent.R_pi"] == frozen["agent.R_pi"]).all()
+    assert (learned["agent.W_in"] == frozen["agent.W_in"]).all()  # the same start
 
 
 def test_a_game_without_an_agent_step_is_one_warning(tmp_path):
