@@ -198,6 +198,7 @@ def train(
     plot: bool = True,
     threads: int | None = None,
     trust_pickle: bool = False,
+    own_world: bool | None = None,
 ) -> Run:
     """Train ``cfg`` into ``out`` as ``biodream train --out`` does (a finished run is not
     trained again; ``resume=True`` continues a stopped one), optionally logging to
@@ -214,7 +215,8 @@ def train(
     A ``gym:<module>:<EnvId>`` world is the caller's own: its module is imported from
     ``sys.path`` and the current folder, as ``python -m`` would; with ``resume=True`` it
     must be importable without the current folder, or already imported by the caller
-    (:mod:`biodream.worlds.gym_world` says why)."""
+    (:mod:`biodream.worlds.gym_world` says why). ``own_world`` says so explicitly (None:
+    unless ``resume``): ``biodream train --resume --world ...`` names the world again."""
     import torch
 
     from .training import train as _train
@@ -230,7 +232,8 @@ def train(
     before = torch.get_num_threads()
     torch.set_num_threads(threads or 1)
     try:
-        with user_named(None if resume else cfg.world):
+        own = not resume if own_world is None else own_world
+        with user_named(cfg.world if own else None):
             path = _train(
                 cfg,
                 Path(out),

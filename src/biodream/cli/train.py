@@ -20,7 +20,6 @@ from .common import (
     flag_updates,
     formatter,
     make_config,
-    set_threads,
     tensorboard_dir,
 )
 
@@ -113,45 +112,24 @@ def run(a: argparse.Namespace) -> int:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         run_dir = Path(a.out) if a.out else Path("runs") / f"{cfg.world.replace(':', '-')}__{stamp}"
     check_device(cfg)
-    set_threads(a.threads)  # torch is imported once the command line is known to be good
-    from ..training import train
-
-    logger = None
-    if (board := tensorboard_dir(a)) is not None:
-        from ..interop.tensorboard import TensorBoardLogger
-
-        # one folder per run, named as the run directory (as reproduce and sweep name theirs)
-        logger = TensorBoardLogger(board / run_dir.resolve().name, cfg, run_dir)
-    from ..api import NoStepWarning
-    from ..worlds.gym_world import user_named
-
-    watch = NoStepWarning(cfg)
-
-    def on_rows(rows: list[dict]) -> None:
-        if logger is not None:
-            logger(rows)
-        watch(rows)
+    from ..api import train  # the public API: what a notebook's biodream.train does
 
     t0 = time.time()
-    try:
-        with user_named(cfg.world if _names_world(a, cfg) else None):
-            path = train(
-                cfg,
-                run_dir,
-                progress=not a.no_progress,
-                resume=bool(a.resume),
-                trust_pickle=a.trust_pickle,
-                on_rows=on_rows,
-            )
-    finally:
-        if logger is not None:
-            logger.close()
+    run = train(
+        cfg,
+        run_dir,
+        progress=not a.no_progress,
+        resume=bool(a.resume),
+        tensorboard=tensorboard_dir(a),  # one folder per run, named as the run directory
+        threads=a.threads,
+        trust_pickle=a.trust_pickle,
+        own_world=_names_world(a, cfg),
+    )
     took = time.time() - t0
-    plot = _reward_plot(path)
-    print(f"run directory: {path}  ({took:.1f} s)")
-    if plot:
-        print(f"reward plot:   {plot}")
-    _summary(path)
+    print(f"run directory: {run.path}  ({took:.1f} s)")
+    if (run.path / "reward.png").exists():
+        print(f"reward plot:   {run.path / 'reward.png'}")
+    _summary(run)
     return 0
 
 
@@ -168,28 +146,14 @@ def _names_world(a: argparse.Namespace, cfg: C.Config) -> bool:
     return cfg.world in (a.world, *given)
 
 
-def _reward_plot(run_dir: Path) -> Path:
-    from ..figures import plot_run  # matplotlib: imported only when a run is drawn
+def _summary(run) -> None:
+    """The mean reward of the first and last k games (k: a quarter of them, at most 50)."""
+    from ..stats import StatsError
 
-    return plot_run(run_dir)
-
-
-def _summary(run_dir: Path) -> None:
-    import csv
-
-    import numpy as np
-
-    path = Path(run_dir) / "metrics.csv"
-    if not path.exists():
+    try:
+        reward = run.metrics.reward
+    except StatsError:  # no complete game yet
         return
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        return
-    games = sorted({int(r["game"]) for r in rows})
-    k = max(1, min(50, len(games) // 4 or 1))
-    first = [float(r["reward"]) for r in rows if int(r["game"]) in games[:k]]
-    last = [float(r["reward"]) for r in rows if int(r["game"]) in games[-k:]]
-    print(
-        f"mean reward: first {k} games {np.mean(first):+.3f}, last {k} games {np.mean(last):+.3f}"
-    )
+    k = max(1, min(50, reward.shape[1] // 4 or 1))
+    first, last = reward[:, :k].mean(), reward[:, -k:].mean()
+    print(f"mean reward: first {k} games {first:+.3f}, last {k} games {last:+.3f}")
