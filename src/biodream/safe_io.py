@@ -121,20 +121,27 @@ def write_text(path: Path | str, text: str, root: Path | str | None = None) -> P
     return write_bytes(path, text.encode(), root)
 
 
+def _open_no_link(path: Path, flags: int, what: str) -> int:
+    """``os.open(path, flags)`` (flags with O_NOFOLLOW), a link or a folder at ``path``
+    refused in one line (``what`` belongs there); any other OSError raised as it is."""
+    try:
+        return os.open(path, flags, 0o644)
+    except OSError as err:
+        if os.path.islink(path):
+            raise RunError(f"{path}: a link, not a {what}; refused (remove it)") from None
+        if os.path.isdir(path):
+            folder = f"{path}: a folder where a {what} belongs; refused (remove it)"
+            raise RunError(folder) from None
+        raise err
+
+
 def append_bytes(path: Path | str, data: bytes, root: Path | str | None = None) -> bool:
     """Append ``data`` to the regular file ``path`` (created if missing, never through a
     link), fsynced. Returns whether the file was new."""
     path = Path(path)
     ensure_dir(path.parent, root if root is not None else path.parent)
     flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
-    try:
-        fd = os.open(path, flags | os.O_NONBLOCK, 0o644)
-    except OSError as err:
-        if os.path.islink(path):
-            raise RunError(f"{path}: a link, not a regular file; refused (remove it)") from None
-        if os.path.isdir(path):
-            raise RunError(f"{path}: a folder where a file belongs; refused (remove it)") from None
-        raise err
+    fd = _open_no_link(path, flags | os.O_NONBLOCK, "regular file")
     with os.fdopen(fd, "ab") as f:
         st = os.fstat(f.fileno())
         if not stat.S_ISREG(st.st_mode):
@@ -182,14 +189,7 @@ def hold_lock(path: Path | str, busy: str) -> Iterator[None]:
     flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
     while True:
         created = not os.path.lexists(path)
-        try:
-            fd = os.open(path, flags, 0o644)
-        except OSError as err:
-            if os.path.islink(path):
-                raise RunError(f"{path}: a link, not a lock file; refused (remove it)") from None
-            if os.path.isdir(path):
-                raise RunError(f"{path}: a folder where a lock file belongs; refused") from None
-            raise err
+        fd = _open_no_link(path, flags, "lock file")
         try:
             if not stat.S_ISREG(os.fstat(fd).st_mode):
                 raise RunError(f"{path}: not a regular file; refused (remove it)")

@@ -107,7 +107,7 @@ def _schedule(r) -> None:
         default=None,
         metavar="K",
         help="split each condition still to train into K part<k>/ runs of contiguous "
-        "realizations (the same numbers as one run), so that each piece fits a session "
+        "realizations (the same numbers as one run), so that each piece fits a job of limited time "
         "(default: as many as keep --jobs busy)",
     )
     r.add_argument(

@@ -116,7 +116,7 @@ class TensorBoardLogger:
         self.writers: dict[int | None, SummaryWriter] = {}
         self._window: dict[tuple[int, str], deque] = {}
         self._t0 = time.perf_counter()  # CleanRL's start_time: before the first game
-        self._step0: float | None = None  # mean interactions before this session's games
+        self._step0: float | None = None  # mean interactions before the first game logged
 
     def _writer(self, b: int | None, purge: int | None) -> SummaryWriter:
         if b not in self.writers:
