@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from biodream.worlds.encoder_training import (
+    Fit,
     centred_std,
     held_out_metrics,
     mean_frame,
@@ -40,10 +41,10 @@ def blob_conv():
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # tiny convolutions: more threads only contend
     train, val = blob_frames(384, 0), blob_frames(64, 1)
+    fit = Fit(epochs=10, batch_size=16, lr=3e-3, seed=0, patience=10)
     model, history = train_autoencoder(
-        train, val, "conv", epochs=10, batch_size=16, lr=3e-3, seed=0, patience=10,
-        progress=False, code=4, channels=(4, 8, 8, 8),
-    )  # fmt: skip
+        train, val, "conv", fit, progress=False, code=4, channels=(4, 8, 8, 8)
+    )
     torch.set_num_threads(threads)
     return model, history, train
 
@@ -76,7 +77,7 @@ def test_conv_save_load_round_trip(blob_conv, tmp_path):
     np.testing.assert_array_equal(a.decode(a.encode(x)), b.decode(b.encode(x)))
     # warm start (train_encoder's init): the weights of ``loaded``, buffers from the frames
     again, _ = train_autoencoder(
-        train[:32], train[32:48], "conv", epochs=1, lr=0.0, init=loaded, progress=False,
+        train[:32], train[32:48], "conv", Fit(epochs=1, lr=0.0), init=loaded, progress=False,
         code=4, channels=(4, 8, 8, 8),
     )  # fmt: skip
     for name, p in again.state_dict().items():

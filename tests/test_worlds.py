@@ -11,6 +11,7 @@ from biodream.worlds.encoder_training import (
     TEST_SEED_OFFSET,
     VAL_SEED_OFFSET,
     EncoderRecipe,
+    Fit,
     collect_frames,
     mean_frame,
     mean_frame_mse,
@@ -289,8 +290,8 @@ def test_frames_of_a_random_policy_with_action_repeats():
 
 def test_tiny_train_save_load_round_trip(tmp_path):
     train, val = collect_frames("boxing", 48, seed=0), collect_frames("boxing", 16, seed=9)
-    kw = dict(batch_size=16, seed=0, progress=False, hidden=(8,), code=3)
-    model, history = train_autoencoder(train, val, "paper", epochs=2, **kw)
+    kw = dict(progress=False, hidden=(8,), code=3)
+    model, history = train_autoencoder(train, val, "paper", Fit(2, batch_size=16), **kw)
     assert len(history["val_mse"]) <= 2 and all(0 < v < 1 for v in history["val_mse"])
     np.testing.assert_allclose(model.input_mean.numpy(), mean_frame(train), rtol=1e-6)
     save_encoder(tmp_path / "enc", model, {"note": "test"})
@@ -301,8 +302,9 @@ def test_tiny_train_save_load_round_trip(tmp_path):
     np.testing.assert_array_equal(
         AutoencoderEncoder(model).encode(x), AutoencoderEncoder(loaded).encode(x)
     )
-    a, _ = train_autoencoder(train[:16], val, "paper", epochs=1, **kw)  # same seed, same weights
-    b, _ = train_autoencoder(train[:16], val, "paper", epochs=1, **kw)
+    one = Fit(1, batch_size=16)
+    a, _ = train_autoencoder(train[:16], val, "paper", one, **kw)  # same seed, same weights
+    b, _ = train_autoencoder(train[:16], val, "paper", one, **kw)
     for p, q in zip(a.parameters(), b.parameters(), strict=True):
         torch.testing.assert_close(p, q, rtol=0, atol=0)
 

@@ -13,7 +13,12 @@ import time
 
 import torch
 
-from biodream.worlds.encoder_training import collect_frames, held_out_metrics, train_autoencoder
+from biodream.worlds.encoder_training import (
+    Fit,
+    collect_frames,
+    held_out_metrics,
+    train_autoencoder,
+)
 
 
 def encode_ms(model, frame: torch.Tensor) -> float:
@@ -36,18 +41,8 @@ def main() -> None:
     print("pool  test_ratio  val_mse_per_epoch  dead_units  train_s  encode_ms_per_frame")
     for pool in (1, 2):
         t0 = time.perf_counter()
-        model, hist = train_autoencoder(
-            train,
-            val,
-            "conv",
-            epochs=2,
-            batch_size=64,
-            lr=1e-3,
-            seed=0,
-            patience=5,
-            progress=False,
-            pool=pool,
-        )
+        fit = Fit(epochs=2, batch_size=64, lr=1e-3, seed=0, patience=5)
+        model, hist = train_autoencoder(train, val, "conv", fit, progress=False, pool=pool)
         s = time.perf_counter() - t0
         m = held_out_metrics(model, train, test)
         vals = ", ".join(f"{v:.5f}" for v in hist["val_mse"])

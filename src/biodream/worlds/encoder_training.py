@@ -231,15 +231,25 @@ def code_stats(model: AnyAutoencoder, frames: np.ndarray) -> dict[str, list[floa
     }
 
 
+@dataclass(frozen=True)
+class Fit:
+    """How an autoencoder is fitted: ``epochs`` at most, minibatches of ``batch_size``,
+    Adam at ``lr``, the shuffling seed (also the initial weights' seed), and ``patience``
+    epochs without a 0.5 % improvement of the validation MSE before it stops."""
+
+    epochs: int = 40
+    batch_size: int = 64
+    lr: float = 1e-3
+    seed: int = 0
+    patience: int = 5
+
+
 def train_autoencoder(
     train: np.ndarray,
     val: np.ndarray,
     arch: str = "paper",
-    epochs: int = 40,
-    batch_size: int = 64,
-    lr: float = 1e-3,
-    seed: int = 0,
-    patience: int = 5,
+    fit: Fit = Fit(),  # noqa: B008 (frozen: a shared default is safe)
+    *,
     progress: bool = True,
     device: str = "cpu",
     init: AnyAutoencoder | None = None,
@@ -249,14 +259,15 @@ def train_autoencoder(
 
     Inputs centred on the mean of ``train`` (conv: and divided by the std of the centred
     pixels, ``input_scale``); Adam on the pixel MSE; ``ReduceLROnPlateau``
-    (factor 0.5, patience 2) on the validation MSE; stops after ``patience`` epochs without
-    a 0.5 % improvement and returns the best epoch's weights (on CPU) and ``history`` =
-    {train_mse, val_mse, lr: per epoch, best_epoch (1-based), stopped_early}.
+    (factor 0.5, patience 2) on the validation MSE; stops after ``fit.patience`` epochs
+    without a 0.5 % improvement and returns the best epoch's weights (on CPU) and
+    ``history`` = {train_mse, val_mse, lr: per epoch, best_epoch (1-based), stopped_early}.
+    ``init``: warm start from its weights; ``model_kw``: the architecture's sizes.
     """
     for name, f in (("train", train), ("val", val)):
         if f.ndim != 3 or f.dtype != np.uint8 or len(f) == 0:
             raise WorldError(f"{name} frames must be uint8 (n, H, W), got {f.dtype} {f.shape}")
-    model = make_autoencoder(arch, (train.shape[1], train.shape[2]), seed=seed, **model_kw)
+    model = make_autoencoder(arch, (train.shape[1], train.shape[2]), seed=fit.seed, **model_kw)
     mean = mean_frame(train)
     model.input_mean.copy_(torch.as_tensor(mean))
     if isinstance(model, ConvAutoencoder):
@@ -267,19 +278,19 @@ def train_autoencoder(
         buffers = {k: v for k, v in model.state_dict().items() if k.startswith("input_")}
         model.load_state_dict({**init.state_dict(), **buffers})
     model.to(device)
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    opt = torch.optim.Adam(model.parameters(), lr=fit.lr)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=2)
-    gen = torch.Generator().manual_seed(seed)
+    gen = torch.Generator().manual_seed(fit.seed)
     history: dict[str, Any] = {"train_mse": [], "val_mse": [], "lr": []}
     best, best_state, since = math.inf, copy.deepcopy(model.state_dict()), 0
-    per_epoch = math.ceil(len(train) / batch_size)
-    bar = tqdm(total=epochs * per_epoch, desc=f"encoder {arch}", disable=not progress)
-    for epoch in range(epochs):
+    per_epoch = math.ceil(len(train) / fit.batch_size)
+    bar = tqdm(total=fit.epochs * per_epoch, desc=f"encoder {arch}", disable=not progress)
+    for epoch in range(fit.epochs):
         model.train()
         order = torch.randperm(len(train), generator=gen).numpy()
         total, count = 0.0, 0
-        for i in range(0, len(train), batch_size):
-            x = _as_input(train[np.sort(order[i : i + batch_size])], device)
+        for i in range(0, len(train), fit.batch_size):
+            x = _as_input(train[np.sort(order[i : i + fit.batch_size])], device)
             loss = ((model(x) - x) ** 2).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -301,10 +312,10 @@ def train_autoencoder(
             if v < best:
                 best, best_state = v, copy.deepcopy(model.state_dict())
                 history["best_epoch"] = epoch + 1
-        if since >= patience:
+        if since >= fit.patience:
             break
     bar.close()
-    history["stopped_early"] = len(history["val_mse"]) < epochs
+    history["stopped_early"] = len(history["val_mse"]) < fit.epochs
     history.setdefault("best_epoch", len(history["val_mse"]))
     model.load_state_dict(best_state)
     return model.cpu().eval(), history
@@ -489,10 +500,17 @@ def train_encoder(
     model_kw: dict[str, Any] = {"code": r.code, "code_activation": r.code_activation, **shape}
     if arch != "paper":
         model_kw["activation"] = r.activation
+    fit = Fit(r.epochs, r.batch_size, r.lr, seed, r.patience)
     model, history = train_autoencoder(
-        data["train"], data["val"], arch, r.epochs, r.batch_size, r.lr, seed, r.patience,
-        progress, device, start, **model_kw,
-    )  # fmt: skip
+        data["train"],
+        data["val"],
+        arch,
+        fit,
+        progress=progress,
+        device=device,
+        init=start,
+        **model_kw,
+    )
     t2 = time.perf_counter()
     metrics = held_out_metrics(model, data["train"], data["test"])
     metrics["val_mse"] = history["val_mse"][history["best_epoch"] - 1]
