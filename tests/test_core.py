@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from biodream.config import resolve
+from biodream.networks import RecurrentInput
 from biodream.phases import awake, dream
 from biodream.training import build_run, build_system, train
 
@@ -280,7 +281,7 @@ def test_sparse_input_equals_the_dense_product(module, n_fut, learning):
                       dtype="float64")  # fmt: skip
         sys, hooks = build_run(cfg)
         net = getattr(sys, module)
-        assert net.sparse == (kernel == "sparse")
+        assert (net.rec_input is RecurrentInput.SPARSE) == (kernel == "sparse")
         rates = []
         for g in range(3):
             carry = awake(sys, hooks, g).carry

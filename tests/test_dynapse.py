@@ -11,7 +11,7 @@ import torch
 
 from biodream.config import AdamConfig, ConfigError, resolve
 from biodream.inputs import InputCode
-from biodream.networks import sparse_positive
+from biodream.networks import RecurrentInput, sparse_positive
 from biodream.neurons import LIFParameters, lif_init, lif_step, lif_window
 from biodream.optimizers import BatchedAdam
 from biodream.phases import awake, dream
@@ -100,8 +100,9 @@ def test_skipping_w_is_exact():
         out = []
         for skip in (True, False):
             sys, hooks = build_run(resolve("authors", base, world="pong-ram", realizations=2))
-            assert sys.agent.no_rec
-            sys.agent.no_rec = skip  # False: W ŝ by the product, as any other W
+            assert sys.agent.rec_input is RecurrentInput.NONE
+            if not skip:  # W ŝ by the product, as any other W
+                sys.agent.rec_input = RecurrentInput.DENSE
             awake(sys, hooks, 0)
             out.append((sys.agent.R_pi.clone(), sys.agent.state.v.clone(), sys.agent.rate()))
         for a, b in zip(*out, strict=True):

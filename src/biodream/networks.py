@@ -9,6 +9,7 @@ update (an ended episode, a frozen model) without touching the others.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from enum import Enum
 from typing import NamedTuple
 
 import numpy as np
@@ -28,13 +29,20 @@ from .neurons import (
 )
 from .optimizers import (
     BatchedAdam,
+    DenseModelAdam,
     ModelAdam,
-    ModelFactors,
     ReadoutAdam,
     compiled_model_adam,
     compiled_readout_adam,
 )
-from .plasticity import PolicyEvidence, model_gradients, model_post, model_targets, policy_factors
+from .plasticity import (
+    PolicyEvidence,
+    model_errors,
+    model_factors,
+    model_targets,
+    policy_factors,
+    reward_trace,
+)
 
 # ----------------------------------------------------------------------------- helpers
 
@@ -75,10 +83,27 @@ def sparse_positive(
     return out
 
 
-def _sparse(kernel: str, device: torch.device, N: int) -> bool:
-    """Whether W ŝ runs by its sparse recursion: ``kernel`` sparse, or auto on CPU at N >= 256
-    (on CUDA the dense product stays: ``nonzero`` would synchronize the device every step)."""
-    return kernel == "sparse" or (kernel == "auto" and device.type == "cpu" and N >= 256)
+class RecurrentInput(Enum):
+    """How a module gets its recurrent input W ŝ (SPEC §2), chosen once at construction."""
+
+    NONE = "none"
+    """W = 0 at init and never learned: W ŝ = 0 exactly, the product is skipped."""
+    DENSE = "dense"
+    """The product W ŝ every step (:func:`biodream.neurons.lif_step`)."""
+    SPARSE = "sparse"
+    """The recursion of :func:`biodream.neurons.recurrent_input` (a gather of the spiking
+    neurons' columns of W) while W is the one of the last step; else the product."""
+
+
+def recurrent_strategy(c: NeuronConfig, kernel: str, device: torch.device) -> RecurrentInput:
+    """NONE where w_std = lr_W = 0; SPARSE for ``kernel`` sparse, or auto on CPU at N >= 256
+    (on CUDA the dense product stays: ``nonzero`` would synchronize the device every step);
+    else DENSE."""
+    if c.w_std == 0 and c.lr_W == 0:
+        return RecurrentInput.NONE
+    if kernel == "sparse" or (kernel == "auto" and device.type == "cpu" and c.N >= 256):
+        return RecurrentInput.SPARSE
+    return RecurrentInput.DENSE
 
 
 class Transition(NamedTuple):
@@ -111,9 +136,15 @@ class ModelStep(NamedTuple):
 
 
 class SpikingModule:
-    """Weights, state and dynamics of one recurrent LIF module (B realizations)."""
+    """Weights, state and dynamics of one recurrent LIF module (B realizations).
 
-    opt: BatchedAdam | ModelAdam | ReadoutAdam  # set by the subclass
+    What is cached from W (Wᵀ for the sparse recursion, and whether ``state.Ws_hat`` is
+    W ŝ of today's W) is keyed by ``W._version`` alone. That suffices: W is bound once, here
+    (the optimizers hold it), every in-place torch op on it bumps the counter, and every
+    optimizer step bumps it too (:func:`biodream.optimizers.mark_written`), so no learning
+    path has anything to remember."""
+
+    opt: BatchedAdam | DenseModelAdam | ModelAdam | ReadoutAdam  # set by the subclass
 
     def __init__(
         self,
@@ -122,12 +153,14 @@ class SpikingModule:
         rngs: Sequence[np.random.Generator],
         device: torch.device,
         dtype: torch.dtype,
+        kernel: str,
         in_rngs: Sequence[np.random.Generator] | None = None,
         in_first: int = 0,
     ):
-        """``in_rngs``: the generators of W_in (``inputs.shared_W_in``: one draw for all
-        realizations; default ``rngs``); ``in_first``: the first input a sparse W_in may
-        contact (the model's action inputs come first and get none)."""
+        """``kernel``: the config's choice of W ŝ (:func:`recurrent_strategy`); ``in_rngs``:
+        the generators of W_in (``inputs.shared_W_in``: one draw for all realizations;
+        default ``rngs``); ``in_first``: the first input a sparse W_in may contact (the
+        model's action inputs come first and get none)."""
         self.c = c
         self.B, self.N = len(rngs), c.N
         self.device, self.dtype = device, dtype
@@ -141,53 +174,57 @@ class SpikingModule:
         else:
             self.W_in = self._t(init_normal(in_rngs, (c.N, n_in), c.sigma_in))
         self.window_count: torch.Tensor | None = None  # spikes of the last window (substeps)
-        self.no_rec = c.w_std == 0 and c.lr_W == 0
-        """W = 0 at init and never learned: W ŝ = 0 exactly, the product is skipped."""
-        self.sparse = False  # W ŝ by its recursion while W is fixed (subclasses decide)
+        self.rec_input = recurrent_strategy(c, kernel, device)
         self.W_T: torch.Tensor | None = None  # Wᵀ contiguous for the sparse input; None until used
-        self._W_T_key: tuple[int, ...] = ()  # the _w_key() of the W that W_T was made from
-        self._Ws_hat_key: tuple[int, ...] | None = None  # _w_key() when state.Ws_hat was made
-        self._n_updates = 0  # bumped by every learning step on W
+        self._W_T_of: int | None = None  # W._version when W_T was made
+        self._Ws_hat_of: int | None = None  # W._version when state.Ws_hat was made
         self.state = self.reset()
+
+    @property
+    def no_rec(self) -> bool:
+        """W = 0 at init and never learned (W ŝ = 0, the product skipped)."""
+        return self.rec_input is RecurrentInput.NONE
 
     def _t(self, a: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(a, dtype=self.dtype).to(self.device).contiguous()
 
     def reset(self) -> LIFState:
         """v = V_0, s = ŝ = s̄ = e = 0 (start of every episode and dream)."""
-        self._Ws_hat_key = None  # Ws_hat = W ŝ = 0 holds for every W
+        self._Ws_hat_of = None  # Ws_hat = W ŝ = 0 holds for every W
         self.state = lif_init(self.B, self.N, self.lif, device=self.device, dtype=self.dtype)
         return self.state
-
-    def _w_key(self) -> tuple[int, ...]:
-        """Changes whenever W does: by a learning step (the fused Adam kernels do not bump
-        torch's version counter, so they count ``_n_updates``) or by an in-place torch op
-        (a checkpoint's ``copy_``)."""
-        return (self.W.data_ptr(), self.W._version, self._n_updates)
 
     def step(
         self, x: torch.Tensor, u: torch.Tensor | None = None, Ws_hat: torch.Tensor | None = None
     ) -> LIFState:
         """Advance Δt with input I = W_in x, x (B, n_in); ``Ws_hat``: W ŝ if already known.
 
-        Sparse: W ŝ by the recursion of :func:`biodream.neurons.recurrent_input` while W is
-        the one of the last step. Wᵀ is copied once per new W, on its second step (a
-        one-step W, as in short plans, takes the dense product instead of the copy)."""
-        key = self._w_key()
-        if self.no_rec:
+        How W ŝ is found is ``rec_input``'s (:class:`RecurrentInput`)."""
+        w = self.W._version
+        if self.rec_input is RecurrentInput.NONE:
             Ws_hat = torch.zeros(self.B, self.N, device=self.device, dtype=self.dtype)
-        elif self.sparse and Ws_hat is None and self._Ws_hat_key in (None, key):
-            if self._W_T_key != key and self._Ws_hat_key == key:
-                self.W_T = self.W.transpose(1, 2).contiguous()
-                self._W_T_key = key
-            if self._W_T_key == key and self.W_T is not None:
-                Ws_hat = recurrent_input(self.state, self.W_T, self.lif)
-        self._Ws_hat_key = key
+        elif self.rec_input is RecurrentInput.SPARSE and Ws_hat is None:
+            Ws_hat = self._sparse_input(w)
+        self._Ws_hat_of = w
         I = bmm(self.W_in, x.unsqueeze(-1)).squeeze(-1)
         if self.c.substeps > 1:
             return self._window(I, Ws_hat)
         self.state = lif_step(self.state, self.W, I, self.lif, u, Ws_hat)
         return self.state
+
+    def _sparse_input(self, w: int) -> torch.Tensor | None:
+        """W ŝ by the recursion of :func:`biodream.neurons.recurrent_input` if W (version w)
+        is the one ``state.Ws_hat`` was made with, else None (the product). Wᵀ is copied
+        once per new W, on its second step (a one-step W, as in short plans, takes the dense
+        product instead of the copy)."""
+        if self._Ws_hat_of not in (None, w):
+            return None
+        if self._W_T_of != w and self._Ws_hat_of == w:
+            self.W_T = self.W.transpose(1, 2).contiguous()
+            self._W_T_of = w
+        if self._W_T_of == w and self.W_T is not None:
+            return recurrent_input(self.state, self.W_T, self.lif)
+        return None
 
     def _window(self, I: torch.Tensor, Ws_hat: torch.Tensor | None) -> LIFState:
         """K = ``substeps`` LIF steps on the held input I (deterministic spikes); the readout
@@ -214,20 +251,20 @@ class SpikingModule:
     def dynamics_key(self) -> tuple[int, ...]:
         """Changes whenever the weights that move the state (W, W_in) do: a state computed
         under one key is the state the module would compute again under it."""
-        return (*self._w_key(), self.W_in.data_ptr(), self.W_in._version)
+        return (self.W._version, self.W_in._version)
 
     def set_state(self, state: LIFState) -> None:
         """Take ``state`` as the module's, one it computed under today's weights (its
         ``Ws_hat`` is W ŝ of the current W, so the sparse recursion may go on from it)."""
         self.state = state
-        self._Ws_hat_key = self._w_key()
+        self._Ws_hat_of = self.W._version
 
     def snapshot(self) -> tuple:
         """The dynamic state, to :meth:`restore` after an imagined excursion (planning)."""
-        return self.state, self._Ws_hat_key
+        return self.state, self._Ws_hat_of
 
     def restore(self, snap: tuple) -> None:
-        self.state, self._Ws_hat_key = snap
+        self.state, self._Ws_hat_of = snap
 
     def p(self) -> torch.Tensor:
         """Pseudo-derivative at the current v, (B, N)."""
@@ -253,13 +290,12 @@ class Agent(SpikingModule):
     def __init__(
         self, c: AgentConfig, adam: AdamConfig, D: int, K: int, rngs, device, dtype, in_rngs=None
     ):
-        super().__init__(c, D, rngs, device, dtype, in_rngs)
+        super().__init__(c, D, rngs, device, dtype, c.kernel, in_rngs)
         self.K = K
         self.R_pi = self._t(init_normal(rngs, (K, c.N), c.R_pi_std))
         params = {"W": (self.W, c.lr_W), "R_pi": (self.R_pi, c.lr_R_pi)}
         self.opt = BatchedAdam(params, adam)
         self.pi = torch.full((self.B, K), 1.0 / K, device=device, dtype=dtype)
-        self.sparse = _sparse(c.kernel, device, c.N)
 
     def snapshot(self) -> tuple:
         return (*super().snapshot(), self.pi)
@@ -309,7 +345,6 @@ class Agent(SpikingModule):
         self._zero_diag(opt.grads["W"])
         opt.grads["R_pi"].copy_(G_out)
         opt.step(mask)
-        self._n_updates += 1
         if self.c.alpha_rout:
             g = G_out if mask is None else G_out * mask.view(-1, 1, 1).to(G_out.dtype)
             self.R_pi.add_(g, alpha=self.c.alpha_rout)
@@ -323,7 +358,6 @@ class Agent(SpikingModule):
         opt.grads["W"].zero_()
         opt.grads["R_pi"].zero_()
         opt.step(mask)
-        self._n_updates += 1
 
 
 class UpdateCapture:
@@ -347,6 +381,7 @@ class WorldModel(SpikingModule):
     """M: (a, ξ_in) → (Δξ̂ = R^ξ s̄, r̂ = R^r s̄); learns W^M, R^ξ, R^r every awake step."""
 
     c: ModelConfig
+    opt: DenseModelAdam | ModelAdam | ReadoutAdam  # the backend that applies the rule
     fused: ModelAdam | ReadoutAdam | None  # the compiled learning pass, else None
     r_star: torch.Tensor  # (B,) r*, the reward target of awake learning
 
@@ -365,36 +400,35 @@ class WorldModel(SpikingModule):
         """D world variables to predict, K actions; ``n_in`` inputs of ξ (D unless the input
         code is a population code, :mod:`biodream.inputs`)."""
         n_xi = D if n_in is None else n_in
-        super().__init__(c, K + n_xi, rngs, device, dtype, in_rngs, in_first=K)
+        super().__init__(c, K + n_xi, rngs, device, dtype, c.rec_kernel, in_rngs, in_first=K)
         self.K, self.D = K, D
         z = np.zeros((len(rngs), 1, c.N))
         self.R_xi = self._t(np.zeros((len(rngs), D, c.N)))
         self.R_r = self._t(z)
-        self.sparse = _sparse(c.rec_kernel, device, c.N)
-        fn = None
-        wants = c.kernel == "compiled" or (c.kernel == "auto" and c.N >= 256)
-        if self.no_rec:  # only the readouts learn: W's N x N pass is skipped (W stays 0)
-            fn = compiled_readout_adam(device) if wants else None
-            if fn is None and c.kernel == "compiled":
-                raise RuntimeError("model.kernel=compiled: torch.compile does not work here")
-            if fn is not None:
-                self.opt = self.fused = ReadoutAdam(self.R_xi, self.R_r, c, adam, fn)
-            else:
-                R_xi, R_r = (self.R_xi, c.lr_R_xi), (self.R_r, c.lr_R_r)
-                self.opt, self.fused = BatchedAdam({"R_xi": R_xi, "R_r": R_r}, adam), None
-        elif wants:
-            fn = compiled_model_adam(device)
-            if fn is None and c.kernel == "compiled":
-                raise RuntimeError("model.kernel=compiled: torch.compile does not work here")
-        if self.no_rec:
-            pass
-        elif fn is not None:
-            self.opt = self.fused = ModelAdam(self.W, self.R_xi, self.R_r, c, adam, fn)
-        else:
-            W, R_xi, R_r = (self.W, c.lr_W), (self.R_xi, c.lr_R_xi), (self.R_r, c.lr_R_r)
-            self.opt, self.fused = BatchedAdam({"W": W, "R_xi": R_xi, "R_r": R_r}, adam), None
+        self.opt = self._learner(adam)
+        self.fused = None if isinstance(self.opt, DenseModelAdam) else self.opt
         self._Ws_hat_next: torch.Tensor | None = None
         self._eye = torch.eye(K, device=device, dtype=dtype) * c.c_a
+
+    def _learner(self, adam: AdamConfig) -> DenseModelAdam | ModelAdam | ReadoutAdam:
+        """The backend that applies the rule's factors, chosen once: the compiled pass
+        (``model.kernel`` compiled, or auto at N >= 256, where torch.compile works) or
+        torch.optim.Adam; the readouts' alone where W never learns (W's N x N pass
+        skipped)."""
+        c = self.c
+        wants = c.kernel == "compiled" or (c.kernel == "auto" and c.N >= 256)
+        make = compiled_readout_adam if self.no_rec else compiled_model_adam
+        fn = make(self.device) if wants else None
+        if fn is None and c.kernel == "compiled":
+            raise RuntimeError("model.kernel=compiled: torch.compile does not work here")
+        if fn is not None and self.no_rec:
+            return ReadoutAdam(self.R_xi, self.R_r, c, adam, fn)
+        if fn is not None:
+            return ModelAdam(self.W, self.R_xi, self.R_r, c, adam, fn)
+        params = {"R_xi": (self.R_xi, c.lr_R_xi), "R_r": (self.R_r, c.lr_R_r)}
+        if not self.no_rec:
+            params = {"W": (self.W, c.lr_W), **params}
+        return DenseModelAdam(params, adam, c.zero_diag)
 
     def predict(
         self, action: torch.Tensor, xi_in: torch.Tensor, u_spike: torch.Tensor | None = None
@@ -418,40 +452,22 @@ class WorldModel(SpikingModule):
         Δξ* = ξ_{t+1} - ξ_t (0 where |Δξ*| > delta_clip) and r*_t = γ_r r*_{t-1} + r_t; the
         errors ε_ξ = Δξ* - Δξ̂, ε_r = r* - r̂; one learning step where ``tr.learn``."""
         dxi_hat, r_hat = self.predict(tr.action, xi_in, u_spike)
-        self.r_star = self.c.r_trace * self.r_star + tr.r
+        self.r_star = reward_trace(self.r_star, tr.r, self.c.r_trace)
         target = model_targets(tr.xi, tr.xi_next, delta_clip)
-        eps_xi, eps_r = target - dxi_hat, self.r_star - r_hat
+        eps_xi, eps_r = model_errors(target, dxi_hat, self.r_star, r_hat)
         if bool(tr.learn.any()):
             self.learn(eps_xi, eps_r, tr.learn)
         return ModelStep(dxi_hat, r_hat, eps_xi, eps_r)
 
     def learn(self, eps_xi: torch.Tensor, eps_r: torch.Tensor, mask=None) -> None:
-        """One Adam ascent step of the world-model rule (SPEC §4) with errors ε_ξ, ε_r."""
-        st, c = self.state, self.c
-        if self.no_rec:  # W = 0 and never learned: the readouts' rank-1 steps alone
-            f = ModelFactors(st.e, st.e, st.s_bar, eps_xi, eps_r)  # post, e unused
-            if isinstance(self.opt, BatchedAdam):
-                g = self.opt.grads
-                g["R_xi"].copy_(eps_xi.unsqueeze(-1) * st.s_bar.unsqueeze(-2))
-                g["R_r"].copy_(eps_r.view(-1, 1, 1) * st.s_bar.unsqueeze(-2))
-                self.opt.step(mask)
-            else:
-                self.opt.step(f, st.s_bar, mask)
-        elif isinstance(self.opt, BatchedAdam):  # that is, self.fused is None
-            g = self.opt.grads
-            G = (g["W"], g["R_xi"], g["R_r"])
-            model_gradients(eps_xi, eps_r, self.p(), st.e, st.s_bar, self.R_xi, self.R_r,
-                            c.c_rec_r, out=G)  # fmt: skip
-            if c.zero_diag:
-                self._zero_diag(g["W"])
-            self.opt.step(mask)
-        else:  # G_ξ, G_r, G_rec, Adam on R^ξ, R^r and W, and the next W ŝ, in one call
-            post = model_post(eps_xi, eps_r, self.p(), self.R_xi, self.R_r, c.c_rec_r)
-            p = self.lif
-            s_hat_next = p.d_s * st.s_hat + (1.0 - p.d_s) * st.s
-            f = ModelFactors(post, st.e, st.s_bar, eps_xi, eps_r)
-            self._Ws_hat_next = self.opt.step(f, s_hat_next, mask)
-        self._n_updates += 1
+        """One Adam ascent step of the world-model rule (SPEC §4) with errors ε_ξ, ε_r: the
+        factors of :func:`biodream.plasticity.model_factors`, applied by the backend chosen
+        at construction (:meth:`_learner`; a compiled one also hands over the next W ŝ)."""
+        st, c, lif = self.state, self.c, self.lif
+        p = None if self.no_rec else self.p()
+        f = model_factors(eps_xi, eps_r, p, st.e, st.s_bar, self.R_xi, self.R_r, c.c_rec_r)
+        s_hat_next = lif.d_s * st.s_hat + (1.0 - lif.d_s) * st.s
+        self._Ws_hat_next = self.opt.apply(f, s_hat_next, mask)
 
     def reset(self) -> LIFState:
         """As :meth:`SpikingModule.reset`, and r* = 0 (the reward trace of awake learning)."""

@@ -6,6 +6,14 @@ same numbers and the same checkpoint names (``<name>.adam.exp_avg``, ``.exp_avg_
 ``.step``): :class:`BatchedAdam` (torch.optim.Adam over per-realization views, the gradient
 in a buffer the caller fills) and :class:`ModelAdam` (the world model's rank-1 gradients and
 Adam in one compiled pass that never writes the gradient to memory).
+
+The world model's three backends, :class:`DenseModelAdam`, :class:`ModelAdam` and
+:class:`ReadoutAdam`, share one interface, ``apply(factors, s_hat_next, mask)``: each takes
+the factors of :func:`biodream.plasticity.model_factors` and makes its gradients with
+plasticity's own functions (the rule is written there only).
+
+Every step marks its weights written (:func:`mark_written`): a module compares W's
+``_version`` to know whether what it cached from W (Wᵀ, the recursion's W ŝ) is still W's.
 """
 
 from __future__ import annotations
@@ -16,6 +24,19 @@ import numpy as np
 import torch
 
 from .config import AdamConfig, ModelConfig
+from .plasticity import ModelFactors, readout_gradients, recurrent_gradient
+
+
+def mark_written(tensors) -> None:
+    """Bump torch's version counter of each tensor: its values changed in place.
+
+    torch.optim's fused Adam writes its parameters in place without bumping it (torch 2.13:
+    ``W._version`` stays); the compiled passes do bump it there, which is torch's choice,
+    not a promise; any other in-place torch op (a checkpoint's ``copy_``) does. Called once
+    per optimizer step, also by a step every realization sat out, so that ``W._version``
+    alone says whether W may have changed."""
+    for t in tensors:
+        torch.autograd.graph.increment_version(t)
 
 
 class AdamHyper(NamedTuple):
@@ -41,17 +62,6 @@ class AdamStep(NamedTuple):
     lr_bc1: torch.Tensor
     bc2_sqrt: torch.Tensor
     active: torch.Tensor
-
-
-class ModelFactors(NamedTuple):
-    """The factors of the world model's rank-1 gradients (SPEC §4), one row per realization:
-    post = (R^ξᵀ ε_ξ + c_rec_r R^rᵀ ε_r) ⊙ p (B, N), e and s̄ (B, N), ε_ξ (B, D), ε_r (B,)."""
-
-    post: torch.Tensor
-    e: torch.Tensor
-    s_bar: torch.Tensor
-    eps_xi: torch.Tensor
-    eps_r: torch.Tensor
 
 
 class BatchedAdam:
@@ -89,7 +99,12 @@ class BatchedAdam:
         (realizations at different factors step in separate calls)."""
         if self.drop == 1.0:
             self._step(mask)
-            return
+        else:
+            self._step_dropped(mask)
+        mark_written(self.tensors.values())
+
+    def _step_dropped(self, mask: torch.Tensor | None) -> None:
+        """:meth:`step` with ``adam.drop`` < 1: one call per learning-rate factor."""
         views = next(iter(self.views.values()))
         t = np.array([int(self.opt.state.get(v, {}).get("step", 0)) + 1 for v in views])
         keep = np.ones(len(t), bool) if mask is None else mask.cpu().numpy().astype(bool)
@@ -140,6 +155,29 @@ class BatchedAdam:
                 }
 
 
+class DenseModelAdam(BatchedAdam):
+    """The world model's rule (SPEC §4) by torch.optim.Adam: plasticity's G_rec, G_ξ, G_r of
+    the factors written into the gradient buffers, G_rec's diagonal zeroed where
+    ``zero_diag`` (SPEC §6b.4), one :meth:`BatchedAdam.step`. Without ``"W"`` in ``params``
+    the readouts alone learn (W = 0, never learned)."""
+
+    def __init__(
+        self, params: dict[str, tuple[torch.Tensor, float]], adam: AdamConfig, zero_diag: bool
+    ):
+        super().__init__(params, adam)
+        self.zero_diag = zero_diag
+
+    def apply(self, f: ModelFactors, s_hat_next: torch.Tensor, mask=None) -> None:
+        """One ascent step where ``mask`` is True; W ŝ is left to the module (None)."""
+        g = self.grads
+        if "W" in g:
+            recurrent_gradient(f, out=g["W"])
+            if self.zero_diag:
+                g["W"].diagonal(dim1=-2, dim2=-1).zero_()
+        readout_gradients(f, out=(g["R_xi"], g["R_r"]))
+        self.step(mask)
+
+
 def _adam_ascent(
     p: AdamSlot, g: torch.Tensor, lr_bc1: torch.Tensor, step: AdamStep, h: AdamHyper
 ) -> None:
@@ -158,25 +196,6 @@ def _adam_ascent(
     p.theta.copy_(torch.where(step.active, W_new, p.theta))
 
 
-def _rank1_adam_pass(
-    W: AdamSlot,
-    post: torch.Tensor,
-    pre: torch.Tensor,
-    s_hat_next: torch.Tensor,
-    offdiag: torch.Tensor,
-    lr_bc1: torch.Tensor,
-    step: AdamStep,
-    h: AdamHyper,
-) -> torch.Tensor:
-    """One memory pass over W (B, N, N): g = outer(post, pre) ⊙ offdiag, Adam ascent; returns
-    the next recurrent input W ŝ_next from the updated W."""
-    g = (post.unsqueeze(-1) * pre.unsqueeze(-2)) * offdiag
-    _adam_ascent(W, g, lr_bc1, step, h)
-    # compiled (dynamic=False), inductor gives each item the same numbers for every B, unlike
-    # eager bmm (see biodream.neurons.bmm)
-    return torch.bmm(W.theta, s_hat_next.unsqueeze(-1)).squeeze(-1)
-
-
 def _model_adam_pass(
     W: AdamSlot,
     R_xi: AdamSlot,
@@ -187,28 +206,31 @@ def _model_adam_pass(
     step: AdamStep,
     h: AdamHyper,
 ) -> torch.Tensor:
-    """The world model's whole learning step in one call (SPEC §4): Adam ascent on R^ξ with
-    G_ξ = outer(ε_ξ, s̄), on R^r with G_r = outer(ε_r, s̄) and on W with G_rec = outer(post, e)
-    (:func:`_rank1_adam_pass`); returns the next W ŝ.
+    """The world model's whole learning step in one call (SPEC §4): Adam ascent on R^ξ, R^r
+    and W with plasticity's G_ξ, G_r (:func:`~biodream.plasticity.readout_gradients`) and
+    G_rec ⊙ offdiag (:func:`~biodream.plasticity.recurrent_gradient`); returns the next
+    W ŝ from the updated W.
 
-    The products are written out here rather than taken from
-    :func:`biodream.plasticity.model_gradients`: that one returns G_rec whole, and
-    ``outer(post, e)`` must stay inside this pass so that G_rec is never written to memory."""
-    pre = f.s_bar.unsqueeze(-2)
-    _adam_ascent(R_xi, f.eps_xi.unsqueeze(-1) * pre, step.lr_bc1[1], step, h)
-    _adam_ascent(R_r, f.eps_r.view(-1, 1, 1) * pre, step.lr_bc1[2], step, h)
-    return _rank1_adam_pass(W, f.post, f.e, s_hat_next, offdiag, step.lr_bc1[0], step, h)
+    Compiled, each gradient is fused into its parameter's Adam pass: G_rec is never written
+    to memory, and W, m, v are read and written once."""
+    G_xi, G_r = readout_gradients(f)
+    _adam_ascent(R_xi, G_xi, step.lr_bc1[1], step, h)
+    _adam_ascent(R_r, G_r, step.lr_bc1[2], step, h)
+    _adam_ascent(W, recurrent_gradient(f) * offdiag, step.lr_bc1[0], step, h)
+    # compiled (dynamic=False), inductor gives each item the same numbers for every B, unlike
+    # eager bmm (see biodream.neurons.bmm)
+    return torch.bmm(W.theta, s_hat_next.unsqueeze(-1)).squeeze(-1)
 
 
 def _readout_adam_pass(
     R_xi: AdamSlot, R_r: AdamSlot, f: ModelFactors, step: AdamStep, h: AdamHyper
 ) -> None:
     """The world model's learning step when only its readouts learn (W = 0, lr_W = 0, the
-    DYNAP-SE follow-up's): Adam ascent on R^ξ with G_ξ = outer(ε_ξ, s̄) and on R^r with
-    G_r = outer(ε_r, s̄), as :func:`_model_adam_pass` without W."""
-    pre = f.s_bar.unsqueeze(-2)
-    _adam_ascent(R_xi, f.eps_xi.unsqueeze(-1) * pre, step.lr_bc1[0], step, h)
-    _adam_ascent(R_r, f.eps_r.view(-1, 1, 1) * pre, step.lr_bc1[1], step, h)
+    DYNAP-SE follow-up's): Adam ascent on R^ξ and R^r with plasticity's G_ξ, G_r (SPEC §4),
+    as :func:`_model_adam_pass` without W."""
+    G_xi, G_r = readout_gradients(f)
+    _adam_ascent(R_xi, G_xi, step.lr_bc1[0], step, h)
+    _adam_ascent(R_r, G_r, step.lr_bc1[1], step, h)
 
 
 _COMPILED: dict[tuple[str, str], object] = {}
@@ -268,6 +290,10 @@ class _FusedAdam:
         cols = torch.from_numpy(np.stack(rows)).to(W.device, W.dtype).view(len(rows), -1, 1, 1)
         return AdamStep(cols[:-2], cols[-2], cols[-1] > 0)
 
+    def params_written(self) -> list[torch.Tensor]:
+        """The parameters a step writes in place (θ of each slot)."""
+        return [p.theta for p in self.slots.values()]
+
     def state_tensors(self) -> dict[str, torch.Tensor]:
         if not self.steps.any():
             return {}
@@ -301,12 +327,14 @@ class ModelAdam(_FusedAdam):
         eye = torch.eye(N, device=W.device, dtype=W.dtype)
         self.offdiag = 1.0 - eye if c.zero_diag else torch.ones_like(eye)  # SPEC §6b.4
 
-    def step(self, f: ModelFactors, s_hat_next: torch.Tensor, mask=None) -> torch.Tensor:
+    def apply(self, f: ModelFactors, s_hat_next: torch.Tensor, mask=None) -> torch.Tensor:
         """One ascent step on the realizations where ``mask`` is True; returns the next W ŝ."""
         p = self.slots
-        return self.fn(
+        Ws_hat_next = self.fn(
             p["W"], p["R_xi"], p["R_r"], f, s_hat_next, self.offdiag, self._begin(mask), self.hyper
         )
+        mark_written(self.params_written())
+        return Ws_hat_next
 
 
 def compiled_readout_adam(device: torch.device | str = "cpu"):
@@ -315,7 +343,7 @@ def compiled_readout_adam(device: torch.device | str = "cpu"):
     one = z[:, :1, :1] + 1
     R_xi = AdamSlot(z.clone(), z.clone(), z.clone())
     R_r = AdamSlot(z[:, :1].clone(), z[:, :1].clone(), z[:, :1].clone())
-    f = ModelFactors(z[:, 0], z[:, 0], z[:, 0], z[:, 0], z[:, 0, 0])
+    f = ModelFactors(None, z[:, 0], z[:, 0], z[:, 0], z[:, 0, 0])  # post: W does not learn
     step = AdamStep(torch.stack([one] * 2), one, one > 0)
     return _compile("readout", _readout_adam_pass, R_xi, R_r, f, step, AdamHyper(0.9, 0.999, 1e-5))
 
@@ -327,8 +355,9 @@ class ReadoutAdam(_FusedAdam):
     def __init__(self, R_xi, R_r, c: ModelConfig, adam: AdamConfig, fn):
         super().__init__({"R_xi": (R_xi, c.lr_R_xi), "R_r": (R_r, c.lr_R_r)}, adam, fn)
 
-    def step(self, f: ModelFactors, s_hat_next: torch.Tensor, mask=None) -> torch.Tensor:
+    def apply(self, f: ModelFactors, s_hat_next: torch.Tensor, mask=None) -> torch.Tensor:
         """One ascent step where ``mask`` is True; returns the next W ŝ (= 0)."""
         p = self.slots
         self.fn(p["R_xi"], p["R_r"], f, self._begin(mask), self.hyper)
+        mark_written(self.params_written())
         return torch.zeros_like(s_hat_next)

@@ -1,5 +1,10 @@
 """The two local learning rules, as pure functions over batched tensors (SPEC §4, §5).
 
+The one written form of both rules: their targets, errors and factors, and the
+outer-product form that makes a gradient of them. The learning backends
+(:mod:`biodream.optimizers`: torch.optim.Adam, the compiled passes) apply these factors and
+derive none of their own; ``tests/test_rule_backends.py`` checks each against this form.
+
 Shapes: B realizations, N neurons, D world variables, K actions. Every gradient here is an
 *ascent* direction (Adam runs with ``maximize=True``).
 """
@@ -16,11 +21,86 @@ from .neurons import bmm
 def model_targets(
     xi: torch.Tensor, xi_next: torch.Tensor, delta_clip: float | None
 ) -> torch.Tensor:
-    """Δξ* = ξ_{t+1} - ξ_t with components |Δξ*| > delta_clip set to 0 (teleports). (B, D)."""
+    """The state target of SPEC §4: Δξ* = ξ_{t+1} - ξ_t with components |Δξ*| > delta_clip
+    set to 0 (teleports). (B, D)."""
     d = xi_next - xi
     if delta_clip is not None:
         d = torch.where(d.abs() > delta_clip, torch.zeros_like(d), d)
     return d
+
+
+def reward_trace(r_star: torch.Tensor, r: torch.Tensor, decay: float) -> torch.Tensor:
+    """The reward target r*_t = decay · r*_{t-1} + r_t (SPEC §4: decay 0.5 in the authors'
+    code, 0 for the paper's raw reward), (B,)."""
+    return decay * r_star + r
+
+
+def model_errors(
+    target: torch.Tensor, dxi_hat: torch.Tensor, r_star: torch.Tensor, r_hat: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The errors of SPEC §4: ε_ξ = Δξ* - Δξ̂ (B, D) and ε_r = r* - r̂ (B,)."""
+    return target - dxi_hat, r_star - r_hat
+
+
+def outer(post: torch.Tensor, pre: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+    """The outer-product form of both rules (SPEC §4, §5), one per realization:
+    outer(post, pre)[b, i, j] = post[b, i] · pre[b, j]; post (B, M), pre (B, N) → (B, M, N),
+    written into ``out`` when given."""
+    return torch.mul(post.unsqueeze(-1), pre.unsqueeze(-2), out=out)
+
+
+class ModelFactors(NamedTuple):
+    """The factors of the world model's rank-1 gradients (SPEC §4), one row per realization.
+
+    post = (R^ξᵀ ε_ξ + c_rec_r R^rᵀ ε_r) ⊙ p (B, N), None where W does not learn; e and s̄
+    (B, N); ε_ξ (B, D); ε_r (B,). Every backend (torch.optim.Adam, the compiled pass) takes
+    its gradients from these by :func:`recurrent_gradient` and :func:`readout_gradients`."""
+
+    post: torch.Tensor | None
+    e: torch.Tensor
+    s_bar: torch.Tensor
+    eps_xi: torch.Tensor
+    eps_r: torch.Tensor
+
+
+def model_post(eps_xi, eps_r, p, R_xi, R_r, c_rec_r: float) -> torch.Tensor:
+    """The postsynaptic factor of G_rec (SPEC §4): (R^ξᵀ ε_ξ + c_rec_r R^rᵀ ε_r) ⊙ p, (B, N)."""
+    learn = bmm(eps_xi.unsqueeze(1), R_xi).squeeze(1)
+    learn = learn + c_rec_r * eps_r.unsqueeze(-1) * R_r.squeeze(1)
+    return learn * p
+
+
+def model_factors(
+    eps_xi: torch.Tensor,
+    eps_r: torch.Tensor,
+    p: torch.Tensor | None,
+    e: torch.Tensor,
+    s_bar: torch.Tensor,
+    R_xi: torch.Tensor,
+    R_r: torch.Tensor,
+    c_rec_r: float,
+) -> ModelFactors:
+    """The factors of SPEC §4 from the errors ε_ξ (B, D), ε_r (B,), the pseudo-derivative p
+    and the traces e, s̄ (B, N), with R_xi (B, D, N), R_r (B, 1, N); ``p`` None: W does not
+    learn (post = None, only the readouts' factors)."""
+    post = None if p is None else model_post(eps_xi, eps_r, p, R_xi, R_r, c_rec_r)
+    return ModelFactors(post, e, s_bar, eps_xi, eps_r)
+
+
+def recurrent_gradient(f: ModelFactors, out: torch.Tensor | None = None) -> torch.Tensor:
+    """G_rec = outer(post, e) (SPEC §4), (B, N, N); the diagonal is not masked here."""
+    if f.post is None:
+        raise ValueError("recurrent_gradient: factors without post (W does not learn)")
+    return outer(f.post, f.e, out=out)
+
+
+def readout_gradients(
+    f: ModelFactors, out: tuple[torch.Tensor | None, torch.Tensor | None] = (None, None)
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """G_ξ = outer(ε_ξ, s̄) (B, D, N) and G_r = outer(ε_r, s̄) (B, 1, N) (SPEC §4)."""
+    G_xi = outer(f.eps_xi, f.s_bar, out=out[0])
+    G_r = outer(f.eps_r.unsqueeze(-1), f.s_bar, out=out[1])
+    return G_xi, G_r
 
 
 def model_gradients(
@@ -44,18 +124,10 @@ def model_gradients(
     Returns G_rec (B, N, N) (diagonal not masked here), G_xi (B, D, N), G_r (B, 1, N).
     """
     o = (None, None, None) if out is None else out
-    post = model_post(eps_xi, eps_r, p, R_xi, R_r, c_rec_r)
-    G_rec = torch.mul(post.unsqueeze(-1), e.unsqueeze(-2), out=o[0])
-    G_xi = torch.mul(eps_xi.unsqueeze(-1), s_bar.unsqueeze(-2), out=o[1])
-    G_r = torch.mul(eps_r.view(-1, 1, 1), s_bar.unsqueeze(-2), out=o[2])
+    f = model_factors(eps_xi, eps_r, p, e, s_bar, R_xi, R_r, c_rec_r)
+    G_rec = recurrent_gradient(f, out=o[0])
+    G_xi, G_r = readout_gradients(f, out=(o[1], o[2]))
     return G_rec, G_xi, G_r
-
-
-def model_post(eps_xi, eps_r, p, R_xi, R_r, c_rec_r: float) -> torch.Tensor:
-    """The postsynaptic factor of G_rec: (R^ξᵀ ε_ξ + c_rec_r R^rᵀ ε_r) ⊙ p, (B, N)."""
-    learn = bmm(eps_xi.unsqueeze(1), R_xi).squeeze(1)
-    learn = learn + c_rec_r * eps_r.unsqueeze(-1) * R_r.squeeze(1)
-    return learn * p
 
 
 def reward_baseline(
