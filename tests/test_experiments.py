@@ -940,3 +940,20 @@ def test_stats_txt_notes_a_run_smaller_than_its_protocol(tmp_path):
     assert all(f"{k}: 2 x 100 of 10 x 2000" in text for k in p.conditions)
     experiments.redraw(p, tmp_path, quiet=True, configs=configs)  # as `reproduce -B 2` draws it
     assert "fewer realizations" not in (tmp_path / "stats.txt").read_text()
+
+
+def test_panel_options_are_typed_and_checked():
+    p = panels.get_panel("fig2c")
+    assert isinstance(p.extra, panels.PanelOptions) and p.extra.ylim == (-2.0, 1.0)
+    # the mapping forms the committed report scripts use still read the same values
+    s = panels.get_panel("dream-variants")
+    assert s.extra["control"] == s.extra.control and s.extra.get("first_game", 1) == 50
+    assert "from_run" not in s.extra and s.extra.get("grid", "none") == "none"
+    with pytest.raises(KeyError):
+        s.extra["grid"]
+    # a mapping given to Panel is checked: an unknown option is a one-line error
+    base = {k: v for k, v in p.__dict__.items() if k != "extra"}
+    ok = Panel(**{**base, "extra": {"control": "dreaming", "first_game": 50}})
+    assert ok.extra.control == "dreaming"
+    with pytest.raises(panels.ExperimentError, match="unknown panel option 'controls'"):
+        Panel(**{**base, "extra": {"controls": "dreaming"}})

@@ -226,7 +226,7 @@ FROM_RUN = "FROM_RUN"
 
 
 def _source_run(panel: Panel, shared_root: Path) -> tuple[Path, Path | None]:
-    """The condition folder named by ``panel.extra["from_run"]`` (panel, condition) under
+    """The condition folder named by ``panel.extra.from_run`` (panel, condition) under
     ``shared_root``, and the finished run there that holds realization 0 (itself or one of
     its ``part<k>/``; of the panel's world, with dreams), or None."""
     src_panel, label = panel.extra["from_run"]
@@ -253,11 +253,11 @@ def draw_plan(
     panels: Sequence[tuple[Panel, Path]],
     configs: dict[str, Config],
 ) -> bool:
-    """Whether ``panel`` (one with ``extra["from_run"]``, Fig 4B) is drawn from the trained
+    """Whether ``panel`` (one with ``extra.from_run``, Fig 4B) is drawn from the trained
     run it names instead of training its own: when that run, beside ``out`` under
     ``shared_root``, is finished, or is trained in this same invocation (``panels``), and
     ``out``'s condition folder holds no training of its own. Says which on stdout."""
-    if "from_run" not in panel.extra:
+    if panel.extra.from_run is None:
         return False
     src_panel, label = panel.extra["from_run"]
     what = f"{src_panel} {label!r}"
@@ -641,7 +641,7 @@ def redraw(
     configs: Mapping[str, Config] | None = None,
 ) -> list[Path]:
     """From saved runs only: draw panel ``name`` (a name or a :class:`Panel`) and, for curve
-    panels, write ``stats.csv`` / ``stats.txt`` and, with ``extra["control"]``,
+    panels, write ``stats.csv`` / ``stats.txt`` and, with ``extra.control``,
     ``contrasts.txt`` (and print them unless ``quiet``). A condition split into parts
     counts as finished only when its parts hold all of its realizations (``configs``: each
     condition's config, default the panel's own); the others are left out of the figure,
@@ -665,7 +665,7 @@ def redraw(
     paths = figures.draw_panel(panel, out)
     if not panel.inspection:
         dirs = {k: d for k, d in condition_dirs(panel, out).items() if stats.run_parts(d)}
-        table = stats.summarize(dirs, threshold=panel.extra.get("threshold", 0.0))
+        table = stats.summarize(dirs, threshold=panel.extra.threshold)
         paths.append(stats.write_stats(table, out / "stats.csv"))
         text = stats.format_table(table)
         if partial:
@@ -677,12 +677,12 @@ def redraw(
         text += _below_protocol(panel, table, configs)
         write_text(out / "stats.txt", text + "\n")
         paths.append(out / "stats.txt")
-        control = panel.extra.get("control")
+        control = panel.extra.control
         first = panel.extra.get("first_game", stats.BLOCK)
         # contrasts of finished conditions only: a shorter run's AUC misses its best blocks
         games = {r.condition: r.games for r in table.rows}
         done = {k: d for k, d in dirs.items() if games[k] == figures.run_config(d).games}
-        # the panel's pairs (extra["control"]: a label, labels, or pairs) among finished runs
+        # the panel's pairs (extra.control: a label, labels, or pairs) among finished runs
         pairs = [
             (k, c)
             for k, c in stats.contrast_pairs(control or [], list(dirs))
@@ -690,9 +690,7 @@ def redraw(
         ]
         if pairs and all(stats.has_blocks_from(games[k], first) for k in done):
             contrast = stats.format_contrasts(stats.contrasts(done, pairs, first), first)
-            second = [
-                (k, c) for k, c in panel.extra.get("secondary", []) if k in done and c in done
-            ]
+            second = [(k, c) for k, c in panel.extra.secondary if k in done and c in done]
             if second:
                 contrast += (
                     "\n\nsecondary, descriptive (Holm over these pairs only; not part of the "

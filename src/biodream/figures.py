@@ -256,8 +256,8 @@ def plot_curves(panel: Panel, run_dir: Path) -> list[Path]:
         reward_curve(ax, x, y, colours[label], label)
     for f in sorted({c.model.freeze_after for c in cfgs.values() if c.model.freeze_after}):
         ax.axvline(f / stats.INTERACTION_UNIT, color=FREEZE, ls="--", lw=1.2, label="model frozen")
-    if panel.extra.get("ylim"):
-        ax.set_ylim(*panel.extra["ylim"])
+    if panel.extra.ylim:
+        ax.set_ylim(*panel.extra.ylim)
     ax.set_xlabel(f"interactions (x {stats.INTERACTION_UNIT:,})")
     ax.set_ylabel(f"reward per game (mean of {stats.BLOCK})")
     return _finish(fig, ax, panel, run_dir)
@@ -270,7 +270,7 @@ def plot_study(panel: Panel, run_dir: Path) -> list[Path]:
     (bar), a single control's mean dashed. Unfinished runs are drawn and labelled as such."""
     dirs = _present(panel, run_dir)
     first = panel.extra.get("first_game", stats.BLOCK)
-    pairs = stats.contrast_pairs(panel.extra.get("control") or [], list(dirs))
+    pairs = stats.contrast_pairs(panel.extra.control or [], list(dirs))
     controls = {c for _, c in pairs}
     cmap = plt.get_cmap("tab10" if len(dirs) <= 10 else "tab20")
     colours = [cmap(i) for i in range(cmap.N)]
@@ -297,8 +297,8 @@ def plot_study(panel: Panel, run_dir: Path) -> list[Path]:
             bx.plot([a.mean()] * 2, [i - 0.3, i + 0.3], color=c, lw=2.5)
             if controls == {label}:
                 bx.axvline(a.mean(), color=c, ls="--", lw=1.0)
-    if panel.extra.get("ylim"):
-        ax.set_ylim(*panel.extra["ylim"])
+    if panel.extra.ylim:
+        ax.set_ylim(*panel.extra.ylim)
     ax.set_xlabel(f"interactions (x {stats.INTERACTION_UNIT:,})")
     ax.set_ylabel(f"reward per game (mean of {stats.BLOCK}, over realizations)")
     ax.legend(fontsize=6, frameon=False, ncol=2)
@@ -312,12 +312,12 @@ def plot_study(panel: Panel, run_dir: Path) -> list[Path]:
 def plot_sweep(panel: Panel, run_dir: Path) -> list[Path]:
     """A grid of conditions (the ``learner-sweep`` panel): :func:`plot_study`'s figure, and
     ``<panel>-grid.png/.pdf``: the mean AUC from ``first_game`` of each cell (rows and
-    columns from ``extra["grid"]``: label → [row value, column value]), its s.e.m. and the
+    columns from ``extra.grid``: label → [row value, column value]), its s.e.m. and the
     number of finished realizations written in the cell; a cell without a run is blank."""
     paths = plot_study(panel, run_dir)
     dirs = _present(panel, run_dir)
     first = panel.extra.get("first_game", stats.BLOCK)
-    grid = panel.extra["grid"]
+    grid = panel.extra.grid or {}
     rows = sorted({v[0] for v in grid.values()})
     cols = list(dict.fromkeys(v[1] for v in grid.values()))  # named columns: as declared
     if not any(isinstance(c, str) for c in cols):
@@ -344,7 +344,7 @@ def plot_sweep(panel: Panel, run_dir: Path) -> list[Path]:
     ax.set_xticks(range(len(cols)), [c if isinstance(c, str) else f"{c:g}" for c in cols],
                   fontsize=6 if any(isinstance(c, str) for c in cols) else None)  # fmt: skip
     ax.set_yticks(range(len(rows)), [f"x{r:g}" for r in rows])
-    ylab, xlab = panel.extra.get("grid_axes", ["rows", "columns"])
+    ylab, xlab = panel.extra.grid_axes or ["rows", "columns"]
     ax.set_xlabel(xlab)
     ax.set_ylabel(ylab)
     fig.colorbar(im, ax=ax, label=f"AUC from game {first} (mean over realizations)")
@@ -383,7 +383,7 @@ def plot_raster(panel: Panel, run_dir: Path) -> list[Path]:
     cfg = run_config(d)
     rec = load_record(d, "dream")
     world = _world_or_none(cfg)
-    k = int(panel.extra.get("xi_index", 0))
+    k = panel.extra.xi_index or 0
     warm = lead_in(rec["action"][:, 0])
     fig, axes = plt.subplots(2, 2, figsize=(9, 5), sharex=True, layout="constrained")
     for ax, mod in zip(axes[:, 0], ("agent", "model"), strict=True):
@@ -425,7 +425,7 @@ def plot_dream_frames(panel: Panel, run_dir: Path) -> list[Path]:
     cfg = run_config(d)
     dream = load_record(d, "dream")
     world = _make_world(cfg)
-    n = int(panel.extra.get("n_frames", 3))
+    n = panel.extra.n_frames or 3
     t_dream = max(0, min(lead_in(dream["action"][:, 0]) + DREAM_OFFSET, len(dream["xi"]) - n))
     try:
         game = load_record(d, "game", int(dream["game"]))

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from biodream.config import DEFAULT_PRESET, Config, resolve
 
@@ -30,6 +30,66 @@ CURVE_PLOTS = ("curves", "final_vs_nfut", "study", "sweep")
 """Figure functions that compare conditions (these panels also get ``stats.csv``)."""
 INSPECTION_PLOTS = ("perception", "dream_frames", "raster", "planning")
 """Figure functions that read the records of one trained run."""
+
+
+@dataclass(frozen=True)
+class PanelOptions:
+    """A panel's figure and statistics options, each ``None`` (or its default) where unused.
+
+    Read as attributes; ``options["control"]``, ``"from_run" in options`` and
+    ``options.get(key, default)`` also work (a key that is ``None`` reads as absent)."""
+
+    record: Literal["last"] | None = None
+    """``"last"``: record the last game of every run (the inspection panels)."""
+    ylim: tuple[float, float] | None = None
+    threshold: float = 0.0
+    """The reward of the interactions-to-threshold statistic (``stats.csv``)."""
+    control: str | list[Any] | None = None
+    """Also write ``contrasts.txt``: every condition against this label, or these
+    (condition, control) pairs (:func:`biodream.stats.contrasts`)."""
+    first_game: int | None = None
+    """The contrasts' AUC from this game (None: from the first block)."""
+    secondary: list[tuple[str, str]] = field(default_factory=list)
+    """(condition, control) pairs of a second, descriptive table (Holm over its own)."""
+    grid: dict[str, list[Any]] | None = None
+    """A sweep panel's cells: label → [row value, column value]."""
+    grid_axes: list[str] | None = None
+    """A sweep panel's axis names: [rows, columns]."""
+    n_frames: int | None = None
+    xi_index: int | None = None
+    from_run: tuple[str, str] | None = None
+    """(panel, condition): drawn from that finished run instead of trained (Fig 4B)."""
+
+    @classmethod
+    def of(cls, value: PanelOptions | Mapping[str, Any] | None) -> PanelOptions:
+        """``value`` as options; a mapping's keys must be option names."""
+        if value is None:
+            return cls()
+        if isinstance(value, PanelOptions):
+            return value
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(set(value) - set(names))
+        if unknown:
+            raise ExperimentError(
+                f"unknown panel option {unknown[0]!r} (valid: {', '.join(names)})"
+            )
+        return cls(**value)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        value = getattr(self, key) if key in self._names() else None
+        return default if value is None else value
+
+    def __getitem__(self, key: str) -> Any:
+        if key not in self:
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._names() and getattr(self, str(key)) is not None
+
+    @classmethod
+    def _names(cls) -> set[str]:
+        return {f.name for f in fields(cls)}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,12 +112,11 @@ class Panel:
     preset: str | None = None
     """The preset its conditions start from when ``--preset`` is not given (None: the
     default preset, ``authors``)."""
-    extra: dict[str, Any] = field(default_factory=dict)
-    """Figure options: ``record="last"`` (record the last game), ``ylim``, ``threshold``
-    (reward for the interactions-to-threshold statistic), ``n_frames``, ``xi_index``;
-    ``control`` and ``first_game``: also write ``contrasts.txt`` (every condition against
-    the control, AUC from that game: :func:`biodream.stats.contrasts`); ``secondary``:
-    (condition, control) pairs of a second, descriptive table there (Holm over its own)."""
+    extra: PanelOptions = field(default_factory=PanelOptions)
+    """Its figure and statistics options (a mapping of option names is taken too)."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "extra", PanelOptions.of(self.extra))
 
     @property
     def inspection(self) -> bool:
@@ -74,7 +133,8 @@ _INSPECT_GAMES = 300
 def _curves(name: str, title: str, world: str, reports: str, **fields: Any) -> Panel:
     extra = {"ylim": _PONG_Y if world.startswith("pong") else None, "threshold": 0.0}
     extra.update(fields.pop("extra", {}))
-    return Panel(name=name, title=title, world=world, reports=reports, extra=extra, **fields)
+    options = PanelOptions.of(extra)
+    return Panel(name=name, title=title, world=world, reports=reports, extra=options, **fields)
 
 
 def _study(
@@ -110,7 +170,7 @@ def _inspect(name: str, title: str, world: str, plot: str, reports: str, **extra
         games=extra.pop("games", _INSPECT_GAMES),
         plot=plot,
         reports=reports,
-        extra={"record": "last", **extra},
+        extra=PanelOptions.of({"record": "last", **extra}),
     )
 
 
@@ -734,7 +794,7 @@ def condition_config(
     preset = preset or panel.preset or DEFAULT_PRESET
     n_games = panel.games if games is None else games
     overrides = list(panel.conditions[label])
-    if panel.extra.get("record") == "last":
+    if panel.extra.record == "last":
         overrides.append(f"record=[{max(n_games - 1, 0)}]")
     overrides += list(extra_overrides)
     return resolve(

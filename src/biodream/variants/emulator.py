@@ -13,6 +13,7 @@ import torch
 
 from ..hooks import Variant
 from ..phases import ModelWorld
+from ..plasticity import reward_trace
 from ..worlds.base import step_all
 
 
@@ -60,7 +61,7 @@ class EmulatorSource:
         for b, (x, rb, done) in zip(run, step_all(worlds, a_np[run].tolist()), strict=True):
             nxt[b], r_np[b], self.over[b] = x, rb, done
         self.sim[run] += 1
-        self.r_star = system.cfg.model.r_trace * self.r_star + system.tensor(r_np)
+        self.r_star = reward_trace(self.r_star, system.tensor(r_np), system.cfg.model.r_trace)
         if self.trace is not None:
             self.trace.setdefault("xi_true", []).append(nxt.copy())
             self.trace.setdefault("r_true", []).append(r_np.copy())
