@@ -29,7 +29,7 @@ setup: $(STAMP)  ## create .venv with biodream and its test tools, as locked
 # with the optimizer bookkeeping of SPEC §6 (an update only after an episode with evidence),
 # under which it was measured; with the authors' preset's SPEC §6b bookkeeping the same run
 # learned in one realization of four (README, "Fresh machine")
-MAIN_RUN := --preset main --world pong-ram --realizations 4 --games 500  # biodream.config.MAIN_SETTING
+MAIN_RUN := --preset main --world pong-ram --realizations 4 --games 500  # biodream.core.config.MAIN_SETTING
 
 run: $(STAMP)    ## the main job: Pong from RAM with dreaming, 4 x 500 games (a rerun resumes it)
 	@echo "biodream: Pong from RAM, 4 realizations x 500 games, population-coded inputs, fixed"

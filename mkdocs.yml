@@ -39,7 +39,7 @@ nav:
   - Performance: performance.md
   - API reference:
       - reference/index.md
-      - Statistics (biodream.stats): reference/stats.md
+      - Statistics (biodream.experiments.curve_stats): reference/stats.md
       - From Python (guide): api.md
   - More:
       - Interop (NIR, Gymnasium, TensorBoard): interop.md

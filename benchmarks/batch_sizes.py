@@ -9,7 +9,7 @@ import argparse
 
 import torch
 
-from biodream.bench import time_per_game
+from biodream.diagnostics.bench import time_per_game
 
 
 def main() -> None:

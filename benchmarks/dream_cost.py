@@ -25,8 +25,8 @@ import time
 import numpy as np
 import torch
 
-from biodream.panels import condition_config, get_panel
-from biodream.training import build_run, play_game
+from biodream.experiments.panels import condition_config, get_panel
+from biodream.run.training import build_run, play_game
 from biodream.variants import branch
 
 DREAMS = "10 short dreams of 5"

@@ -23,7 +23,7 @@ import time
 def _worker(B: int, games: int, threads: int, start, out) -> None:
     import torch
 
-    from biodream.bench import time_per_game
+    from biodream.diagnostics.bench import time_per_game
 
     torch.set_num_threads(threads)
     time_per_game("pong-ram", B, ["phases.n_dreams=1"], 1, "cpu", "float32")  # compile, warm

@@ -18,8 +18,8 @@ import time
 
 import torch
 
-from biodream.config import resolve
-from biodream.training import build_run, play_game
+from biodream.core.config import resolve
+from biodream.run.training import build_run, play_game
 
 
 def main() -> None:

@@ -20,8 +20,8 @@ import time
 import numpy as np
 import torch
 
-from biodream.config import resolve
-from biodream.training import build_run, play_game
+from biodream.core.config import resolve
+from biodream.run.training import build_run, play_game
 from biodream.worlds import make_world
 from biodream.worlds.base import step_all
 

@@ -24,7 +24,7 @@ from pathlib import Path
 import nir
 import numpy as np
 
-from biodream.config import load_config
+from biodream.core.config import load_config
 from biodream.interop.nir_export import (
     biodream_spikes,
     export_nir,

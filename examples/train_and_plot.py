@@ -6,7 +6,7 @@
 Shows: ``biodream.resolve`` (a validated config: preset, fields, ``--set``-style
 overrides), ``biodream.train`` (the same training as ``biodream train``; a finished run is
 not trained again), the run's metrics as arrays and its ``reward.png``. The default is the
-setting of ``make run`` (``biodream.config.MAIN_SETTING``, the preset ``main``: Pong from
+setting of ``make run`` (``biodream.core.config.MAIN_SETTING``, the preset ``main``: Pong from
 RAM, population-coded inputs, fixed recurrent weights, one dream per game, the optimizer
 bookkeeping it was measured with) on the preset given (default ``authors``, which with it
 is ``main``), at 2 realizations x 300 games: about 0.13 s of one core per
@@ -21,7 +21,7 @@ import argparse
 import numpy as np
 
 import biodream
-from biodream.config import MAIN_SETTING  # the setting of `make run`, written once
+from biodream.core.config import MAIN_SETTING  # the setting of `make run`, written once
 
 
 def main() -> None:

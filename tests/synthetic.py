@@ -85,7 +85,7 @@ def assert_same_run(a: Path, b: Path, what: str = "") -> None:
 def stopped_and_resumed(cfg, out: Path, monkeypatch, at: int = 2) -> Path:
     """Train ``cfg`` into ``out``, stopped by an error as game ``at`` starts (after the
     checkpoint before it), then resumed from that checkpoint: the run's directory."""
-    from biodream import training
+    from biodream.run import training
 
     real = training.play_game
 

@@ -15,11 +15,11 @@ import torch
 from safetensors.torch import load_file
 from synthetic import assert_same_run, stopped_and_resumed
 
-from biodream import ceiling
-from biodream.config import resolve
-from biodream.phases import awake
-from biodream.runs import METRICS, metrics_columns
-from biodream.training import build_run, train
+from biodream.core.config import resolve
+from biodream.core.phases import awake
+from biodream.run.directory import METRICS, metrics_columns
+from biodream.run.training import build_run, train
+from biodream.variants import ceiling
 from biodream.variants.emulator import Emulator
 from biodream.worlds import make_world
 

@@ -9,9 +9,11 @@ import numpy as np
 import torch
 from synthetic import write_done
 
-from biodream import experiments, panels, scheduling, stats
-from biodream.experiments import run_panel
-from biodream.panels import PANELS, condition_config, condition_dirs
+from biodream.experiments import curve_stats as stats
+from biodream.experiments import panels, scheduling
+from biodream.experiments import runner as experiments
+from biodream.experiments.panels import PANELS, condition_config, condition_dirs
+from biodream.experiments.runner import run_panel
 
 
 def _cfgs(name: str):
@@ -122,7 +124,7 @@ def test_the_learner_sweep_runs_at_tiny_size(tmp_path):
 def test_only_takes_labels_with_commas():
     """--only splits at commas; a label with commas of its own is put back together."""
     from biodream.cli import build_parser
-    from biodream.panels import PANELS, select_conditions
+    from biodream.experiments.panels import PANELS, select_conditions
 
     p = PANELS["ceiling-screening"]
     text = "10 short dreams of 5,ceiling: emulator dynamics, true reward"
@@ -141,8 +143,8 @@ def test_a_learner_without_model_use_is_the_same_with_its_model_frozen(tmp_path)
     error columns are the only ones that change."""
     from safetensors.torch import load_file
 
-    from biodream.config import resolve
-    from biodream.training import train
+    from biodream.core.config import resolve
+    from biodream.run.training import train
 
     sets = panels._learner(2.0, 1)
     runs = {}

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 from synthetic import RESULTS, load_script, write_done
 
-from biodream import panels
-from biodream.panels import condition_config, condition_dirs
-from biodream.scheduling import condition_tasks
+from biodream.experiments import panels
+from biodream.experiments.panels import condition_config, condition_dirs
+from biodream.experiments.scheduling import condition_tasks
 
 SCRIPT = RESULTS / "ceiling-confirm" / "report.py"
 CEILING = "ceiling: emulator dynamics, true reward"

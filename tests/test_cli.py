@@ -15,7 +15,7 @@ import pytest
 from conftest import biodream, biodream_here, one_line
 
 from biodream import cli
-from biodream import config as C
+from biodream.core import config as C
 
 TINY = ["--preset", "debug", "--no-progress"]
 
@@ -390,9 +390,7 @@ def test_layout_benchmark_smoke():
 
 def test_bench_smoke(tmp_path):
     out = tmp_path / "bench.txt"
-    p = biodream(
-        "bench", "--batches", "1", "--games", "1", "--large", "", "--no-oracle", "--out", str(out)
-    )
+    p = biodream("bench", "--batches", "1", "--games", "1", "--large", "", "--out", str(out))
     assert p.returncode == 0, p.stderr
     text = out.read_text()
     needles = ("time per realization-game", "emulator", "model learning", "bandwidth floor")
@@ -469,7 +467,7 @@ def test_reproduce_status_shows_each_condition_and_trains_nothing(tmp_path):
     from safetensors.torch import save_file
     from synthetic import write_done
 
-    from biodream.panels import condition_config, condition_dirs, get_panel
+    from biodream.experiments.panels import condition_config, condition_dirs, get_panel
 
     panel = get_panel("fig3d")  # five conditions
     dirs = list(condition_dirs(panel, tmp_path).items())

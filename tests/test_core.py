@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from biodream.config import resolve
-from biodream.networks import RecurrentInput
-from biodream.phases import awake, dream
-from biodream.training import build_run, build_system, train
+from biodream.core.config import resolve
+from biodream.core.networks import RecurrentInput
+from biodream.core.phases import awake, dream
+from biodream.run.training import build_run, build_system, train
 
 SMALL = [
     "agent.N=40",
@@ -88,7 +88,7 @@ def test_realization_does_not_depend_on_batch(tmp_path):
 
 def test_realization_bitwise_alone_or_in_a_batch_float32(tmp_path):
     """In float32 on Pong, realization 1 is bitwise the same alone as in a batch of 2: metrics
-    and every weight. (Without :func:`biodream.neurons.bmm` and ``rowwise``, a batch of one
+    and every weight. (Without :func:`biodream.core.neurons.bmm` and ``rowwise``, a batch of one
     takes other kernels: MKL sgemm instead of sgemm_batch, and sigmoid's scalar remainder
     loop for other entries; at N = 100 the model's weights then differ after 3 games.)"""
     from safetensors.torch import load_file
@@ -246,7 +246,7 @@ def test_compiled_model_kernel_equals_torch_adam():
 
 
 def test_spike_input_is_the_dense_product():
-    from biodream.neurons import spike_input
+    from biodream.core.neurons import spike_input
 
     g = torch.Generator().manual_seed(0)
     W = torch.randn(3, 50, 50, generator=g, dtype=torch.float64)

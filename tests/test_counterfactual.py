@@ -10,15 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from biodream import counterfactual as cf
 from biodream import variants
 from biodream.cli import main
-from biodream.config import resolve
-from biodream.diagnose import capture_config
-from biodream.networks import UpdateCapture
-from biodream.phases import awake
-from biodream.training import train
-from biodream.watch import trained_system
+from biodream.core.config import resolve
+from biodream.core.networks import UpdateCapture
+from biodream.core.phases import awake
+from biodream.diagnostics import counterfactual as cf
+from biodream.diagnostics.dream_effect import capture_config
+from biodream.diagnostics.dream_viewer import trained_system
+from biodream.run.training import train
 from biodream.worlds import make_world
 
 SETS = ["agent.start_learn=0", "model.N=40", "agent.N=40", "phases.T=60", "phases.T_startup=5"]

@@ -8,9 +8,9 @@ import torch
 from safetensors.torch import load_file
 from test_dream_variants import not_end, run, same
 
-from biodream.config import ConfigError, resolve
-from biodream.neurons import readout
-from biodream.plasticity import PolicyEvidence, PolicyTrace, policy_trace_step, td_errors
+from biodream.core.config import ConfigError, resolve
+from biodream.core.neurons import readout
+from biodream.core.plasticity import PolicyEvidence, PolicyTrace, policy_trace_step, td_errors
 
 
 def test_td_errors_bootstrap_within_segments():
@@ -86,8 +86,8 @@ def test_game_0_is_untouched_and_v_learns_from_it(pair):
 
 
 def test_the_critic_resumes_from_a_checkpoint(pair, tmp_path):
-    from biodream.runs import RunDir, read_config
-    from biodream.training import build_run, load_checkpoint
+    from biodream.run.directory import RunDir, read_config
+    from biodream.run.training import build_run, load_checkpoint
 
     _, (d_c, _) = pair
     cfg = read_config(d_c)

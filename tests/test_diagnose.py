@@ -11,9 +11,9 @@ import pytest
 from conftest import biodream, biodream_here, one_line
 from synthetic import SMALL_PONG
 
-from biodream.config import resolve
-from biodream.diagnose import cos_boot
-from biodream.training import train
+from biodream.core.config import resolve
+from biodream.diagnostics.dream_effect import cos_boot
+from biodream.run.training import train
 
 SMALL = SMALL_PONG
 
@@ -109,7 +109,7 @@ def test_cosine_of_expected_updates() -> None:
 def test_diagnose_captures_no_equal_update_replays() -> None:
     """A run of the equal-update control: diagnose's captured update must be the one it asks
     for (a plan's, a dream's), not the game's evidence replayed after it."""
-    from biodream.diagnose import capture_config
+    from biodream.diagnostics.dream_effect import capture_config
 
     cfg = resolve("authors", [*SMALL, "phases.replay_updates=3"], world="pong-ram")
     assert capture_config(cfg, n_fut=2).phases.replay_updates == 0

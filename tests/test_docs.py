@@ -155,7 +155,7 @@ def test_every_name_the_api_reference_documents_has_a_docstring():
     for name in ("resolve", "Config", "train", "load_run", "Run", "load_metrics", "plot_run",
                  "DreamEnv"):  # fmt: skip
         assert any(n.endswith("." + name) for n in names), name
-    assert "biodream.stats" in names
+    assert "biodream.experiments.curve_stats" in names
     missing = [m for path, members in documented for m in hooks.missing(path, members)]
     assert not missing, missing
 

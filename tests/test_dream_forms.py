@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from biodream.config import resolve
-from biodream.phases import Streams
-from biodream.training import train
+from biodream.core.config import resolve
+from biodream.core.phases import Streams
+from biodream.run.training import train
 from biodream.worlds import make_world
 from tests.test_oracle import BASE
 

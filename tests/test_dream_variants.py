@@ -17,11 +17,13 @@ import torch
 from safetensors.torch import load_file
 from synthetic import SMALL_PONG, assert_same_run, stopped_and_resumed
 
-from biodream import diagnose, training, variants
-from biodream.config import ConfigError, resolve
-from biodream.phases import Uniforms, imagine
-from biodream.plasticity import reward_baseline
-from biodream.training import build_run, build_system, train
+from biodream import variants
+from biodream.core.config import ConfigError, resolve
+from biodream.core.phases import Uniforms, imagine
+from biodream.core.plasticity import reward_baseline
+from biodream.diagnostics import dream_effect as diagnose
+from biodream.run import training
+from biodream.run.training import build_run, build_system, train
 from biodream.variants.branch import shifted
 from biodream.variants.gate import GATE_GAMES
 from biodream.worlds.base import IN_PLAY

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 import torch
 
-from biodream.config import AdamConfig, ConfigError, resolve
-from biodream.inputs import InputCode
-from biodream.networks import RecurrentInput, sparse_positive
-from biodream.neurons import LIFParameters, lif_init, lif_step, lif_window
-from biodream.optimizers import BatchedAdam
-from biodream.phases import awake, dream
-from biodream.training import build_run, build_system
+from biodream.core.config import AdamConfig, ConfigError, resolve
+from biodream.core.inputs import InputCode
+from biodream.core.networks import RecurrentInput, sparse_positive
+from biodream.core.neurons import LIFParameters, lif_init, lif_step, lif_window
+from biodream.core.optimizers import BatchedAdam
+from biodream.core.phases import awake, dream
+from biodream.run.training import build_run, build_system
 
 TINY = ["agent.N=24", "model.N=24", "phases.T=6", "phases.T_dream=4", "agent.start_learn=0"]
 
@@ -216,8 +216,8 @@ def test_dynapse_preset_learns_readouts_only(tmp_path):
 def test_the_dynapse_panel_is_the_issues_protocol():
     """Five conditions on the dynapse preset: each differs from no dreaming only in what its
     label names; the contrasts include dreaming against the equal-updates control."""
-    from biodream import scheduling
-    from biodream.panels import PANELS, condition_config
+    from biodream.experiments import scheduling
+    from biodream.experiments.panels import PANELS, condition_config
 
     p = PANELS["dynapse"]
     assert (p.games, p.realizations, p.world, p.paper) == (2000, 10, "pong-ram", False)

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from synthetic import RESULTS, load_script, write_done
 
-from biodream import panels
-from biodream.panels import condition_config, condition_dirs
+from biodream.experiments import panels
+from biodream.experiments.panels import condition_config, condition_dirs
 
 HERE = RESULTS / "dynapse-confirm"
 EQUAL, NONE = "no dreaming, 1 equal update", "no dreaming"

@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 from synthetic import write_done, write_metrics
 
-from biodream import experiments, panels, scheduling, stats
-from biodream.config import known_keys, resolve
-from biodream.experiments import run_panel
-from biodream.panels import (
+from biodream.core.config import known_keys, resolve
+from biodream.experiments import curve_stats as stats
+from biodream.experiments import panels, scheduling
+from biodream.experiments import runner as experiments
+from biodream.experiments.panels import (
     PANELS,
     ExperimentError,
     Panel,
@@ -24,8 +25,9 @@ from biodream.panels import (
     condition_dirs,
     slug,
 )
-from biodream.runs import RECORD_FILES, done_record
-from biodream.scheduling import condition_tasks
+from biodream.experiments.runner import run_panel
+from biodream.experiments.scheduling import condition_tasks
+from biodream.run.directory import RECORD_FILES, done_record
 
 # --------------------------------------------------------------------------- panels
 
@@ -62,7 +64,7 @@ def test_every_panel_of_experiments_md_is_declared():
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_panel_declarations_resolve(name):
-    from biodream.figures import PLOTS
+    from biodream.experiments.figures import PLOTS
 
     p = PANELS[name]
     assert p.name == name and p.title and p.reports and p.conditions
@@ -432,7 +434,7 @@ def test_missing_metrics_is_a_clear_error(tmp_path):
 
 def test_run_panel_end_to_end(tmp_path):
     """Real training (debug sizes): fig2c's two conditions, its figure and stats.csv."""
-    pytest.importorskip("biodream.training")
+    pytest.importorskip("biodream.run.training")
     out = run_panel(
         PANELS["fig2c"], tmp_path, realizations=2, games=3, preset="debug", progress=False
     )
@@ -465,7 +467,7 @@ def test_run_panel_end_to_end(tmp_path):
 
 def test_inspection_figures_from_real_records(tmp_path):
     """One real recorded run (dreams and plans) feeds every Pong inspection figure."""
-    pytest.importorskip("biodream.training")
+    pytest.importorskip("biodream.run.training")
     both = Panel(
         name="fig3b",
         title="t",
@@ -856,7 +858,7 @@ def test_status_counts_the_realizations_no_part_holds_yet(tmp_path):
     import torch
     from safetensors.torch import save_file
 
-    from biodream.experiments import panel_status
+    from biodream.experiments.runner import panel_status
 
     panel = PANELS["fig3d"]
     label, cond = next(iter(condition_dirs(panel, tmp_path).items()))
@@ -889,7 +891,7 @@ def test_status_shows_the_parts_recorded_in_recorded(tmp_path):
     rows of their own (`recorded` where reproduce --recorded takes them as done, `data only`
     without a believed DONE), their realizations count as held, and a part --out has is
     shown once, from --out."""
-    from biodream.experiments import format_status, panel_status
+    from biodream.experiments.runner import format_status, panel_status
 
     panel = PANELS["fig3d"]
     out, rec = tmp_path / "out", tmp_path / "rec"

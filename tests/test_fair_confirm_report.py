@@ -15,9 +15,15 @@ import numpy as np
 import pytest
 from synthetic import RESULTS, load_script
 
-from biodream import panels, stats
-from biodream.panels import FAIR_FAMILIES, condition_config, condition_dirs, fair_screening
-from biodream.scheduling import condition_tasks
+from biodream.experiments import curve_stats as stats
+from biodream.experiments import panels
+from biodream.experiments.panels import (
+    FAIR_FAMILIES,
+    condition_config,
+    condition_dirs,
+    fair_screening,
+)
+from biodream.experiments.scheduling import condition_tasks
 
 SCRIPT = RESULTS / "fair-confirm" / "report.py"
 CHOSEN = {
@@ -151,7 +157,7 @@ def test_a_planted_gain_is_shown_and_no_gain_is_not(report, tmp_path, capsys):
         assert low < 0.5 < high
         assert float(learned[f"{ep}_vs_learner_p_holm"]) > 0.05
     assert rows[CHOSEN["no model"]]["AUC_vs_learner_p_holm"] == ""  # the control
-    # the shared functions: the AUC's one-sided p is biodream.stats.contrasts'
+    # the shared functions: the AUC's one-sided p is biodream.experiments.curve_stats.contrasts'
     dirs = condition_dirs(panel, root)
     pair = [(CHOSEN["ceiling"], CHOSEN["no model"])]
     (same,) = stats.contrasts(dirs, pair, first_game=50)

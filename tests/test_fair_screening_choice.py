@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from synthetic import RESULTS, load_script, write_metrics
 
-from biodream.panels import condition_dirs, fair_screening
+from biodream.experiments.panels import condition_dirs, fair_screening
 
 SCRIPT = RESULTS / "fair-screening" / "choose.py"
 R, G = 10, 1000

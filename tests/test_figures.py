@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from synthetic import write_done as write_run
 
-from biodream import figures
-from biodream.config import resolve
-from biodream.experiments import redraw
-from biodream.panels import PANELS, condition_config, condition_dirs
+from biodream.core.config import resolve
+from biodream.experiments import figures
+from biodream.experiments.panels import PANELS, condition_config, condition_dirs
+from biodream.experiments.runner import redraw
 from biodream.worlds.base import World, WorldSpec
 
 

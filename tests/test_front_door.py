@@ -19,7 +19,7 @@ import pytest
 from conftest import ENV, biodream, biodream_here, one_line
 
 from biodream import cli
-from biodream import config as C
+from biodream.core import config as C
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["--preset", "debug", "--no-progress"]
@@ -95,7 +95,7 @@ def test_api_sets_torch_threads_as_the_command_does(tmp_path, monkeypatch):
     import torch
 
     import biodream
-    import biodream.training as training
+    import biodream.run.training as training
 
     seen = []
     real = training.train
@@ -219,7 +219,7 @@ def test_cartpole_plays_by_default(tmp_path):
                       "--set", "agent.learn_awake=false", "--set", "agent.learn_dream=false",
                       "--out", off)  # fmt: skip
     assert p.returncode == 0, p.stderr
-    from biodream.checkpoints import load_weights
+    from biodream.run.checkpoints import load_weights
 
     learned = load_weights(out / "weights.safetensors")
     frozen = load_weights(off / "weights.safetensors")

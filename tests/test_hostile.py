@@ -28,11 +28,11 @@ from conftest import BIODREAM, ENV, biodream, biodream_here, one_line, start
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
-from biodream.checkpoints import digest
-from biodream.config import load_config
-from biodream.runs import lock_run, run_finished
-from biodream.safe_io import RunError
-from biodream.scheduling import copy_run, finished_runs, reuse_finished
+from biodream.core.config import load_config
+from biodream.experiments.scheduling import copy_run, finished_runs, reuse_finished
+from biodream.run.checkpoints import digest
+from biodream.run.directory import lock_run, run_finished
+from biodream.run.safe_io import RunError
 from biodream.worlds.gym_world import STATE_PICKLE
 
 B = 2
@@ -373,7 +373,7 @@ def test_a_second_reproduce_of_one_panel_folder_is_refused(tmp_path):
     finally:
         holder.kill()
         holder.wait()
-    from biodream.experiments import lock_panel
+    from biodream.experiments.runner import lock_panel
 
     with lock_panel(out):  # the kernel freed it with its holder
         assert (out / ".reproduce.lock").read_text() == f"{os.getpid()}\n"
@@ -402,8 +402,8 @@ def test_a_second_sweep_of_one_folder_is_refused(tmp_path):
 def test_two_panels_in_one_folder_take_its_lock_once(tmp_path):
     """Inspection panels may share a folder: one reproduce of both locks it once (a second
     flock of the same file in the same process would refuse the process itself)."""
-    from biodream.experiments import run_panels
-    from biodream.panels import PANELS
+    from biodream.experiments.panels import PANELS
+    from biodream.experiments.runner import run_panels
 
     out = tmp_path / "inspection"
     both = [(PANELS["fig1d"], out), (PANELS["fig2a"], out)]

@@ -24,7 +24,7 @@ import torch
 from conftest import ENV, biodream, biodream_here, one_line
 from safetensors.torch import load_file, save_file
 
-from biodream.runs import run_finished
+from biodream.run.directory import run_finished
 
 RUN = ["--preset", "debug", "-B", "1", "--no-progress"]
 SECRET = "the user's file, not biodream's\n"
@@ -194,8 +194,8 @@ def _rehash(d: Path) -> None:
     are not signatures), so that only the import guard stands."""
     from safetensors import safe_open
 
-    from biodream.checkpoints import digest
-    from biodream.runs import config_hash, done_record
+    from biodream.run.checkpoints import digest
+    from biodream.run.directory import config_hash, done_record
 
     path = d / "checkpoint" / "state.safetensors"
     t = load_file(str(path))
@@ -513,7 +513,7 @@ def test_a_figure_refuses_the_folder_of_another_panel(tmp_path, finished):
 def test_a_crafted_gym_state_is_refused_in_one_line(tmp_path, attack):
     from safetensors import safe_open
 
-    from biodream.checkpoints import digest
+    from biodream.run.checkpoints import digest
 
     d = tmp_path / "cartpole"
     args = ["--world", "gym:CartPole-v1", "--set", "phases.T_startup=0", "--games", 3]
@@ -546,7 +546,7 @@ def test_a_crafted_atari_state_is_refused_in_one_line(tmp_path, attack):
     the emulator's SystemError traceback."""
     from safetensors import safe_open
 
-    from biodream.checkpoints import digest
+    from biodream.run.checkpoints import digest
 
     d = tmp_path / "pong"
     args = ["--world", "pong-ram", "--set", "phases.T=5", "--set", "phases.T_startup=2"]
@@ -654,8 +654,8 @@ def test_diagnose_reads_its_tables_back_safely(tmp_path, damage):
     import time
     from types import SimpleNamespace
 
-    from biodream.diagnose import diagnose_figure
-    from biodream.safe_io import RunError
+    from biodream.diagnostics.dream_effect import diagnose_figure
+    from biodream.run.safe_io import RunError
 
     out = tmp_path / "diagnose"
     out.mkdir()
@@ -684,7 +684,7 @@ def test_diagnose_reads_its_tables_back_safely(tmp_path, damage):
 def test_diagnose_figure_from_good_tables(tmp_path):
     from types import SimpleNamespace
 
-    from biodream.diagnose import diagnose_figure
+    from biodream.diagnostics.dream_effect import diagnose_figure
 
     out = tmp_path / "diagnose"
     out.mkdir()
@@ -811,7 +811,7 @@ def test_a_record_with_one_huge_member_is_refused_before_it_is_read(tmp_path, fi
     refused from its headers, before anything of that size is allocated."""
     import zipfile
 
-    from biodream.safe_io import RECORD_MEMBER_LIMIT
+    from biodream.run.safe_io import RECORD_MEMBER_LIMIT
 
     out = tmp_path / "fig1c"
     shutil.copytree(finished, out / "awake")

@@ -7,9 +7,9 @@ import pytest
 import torch
 from test_dream_variants import BASE, run
 
-from biodream.config import ConfigError, resolve
-from biodream.inputs import InputCode, centres, n_inputs, population
-from biodream.training import build_system
+from biodream.core.config import ConfigError, resolve
+from biodream.core.inputs import InputCode, centres, n_inputs, population
+from biodream.run.training import build_system
 
 
 def test_each_unit_peaks_at_its_centre():

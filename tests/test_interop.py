@@ -113,7 +113,7 @@ def test_tensorboard_resumed_run_replaces_the_replayed_games(tiny, tmp_path):
     """A resumed run's logger purges the games replayed after the checkpoint (no doubles)
     and refills SB3's 100-game window from metrics.csv."""
     pytest.importorskip("tensorboard")
-    from biodream.config import build_config
+    from biodream.core.config import build_config
     from biodream.interop.tensorboard import TensorBoardLogger, read_scalars
 
     out, _ = tiny
@@ -270,7 +270,7 @@ def test_nir_read_back_keeps_every_weight(tiny, tmp_path):
 def test_nir_graph_and_metadata_reproduce_the_recorded_game(tiny):
     """The graph's weights + metadata rebuild the agent's spikes of a recorded game."""
     pytest.importorskip("nir")
-    from biodream.config import build_config
+    from biodream.core.config import build_config
     from biodream.interop.nir_export import biodream_spikes, module_graph
 
     out, _ = tiny

@@ -1,6 +1,8 @@
-"""The package's shape: no module imports one that imports it back (issue 14)."""
+"""The package's shape: packages by layer, imports one way, no cycle."""
 
-from biodream import importgraph
+import ast
+
+from biodream.diagnostics import importgraph
 
 
 def test_cycles_are_found_in_a_graph_that_has_one():
@@ -11,13 +13,70 @@ def test_cycles_are_found_in_a_graph_that_has_one():
 
 def test_the_package_has_no_import_cycle():
     g = importgraph.graph()
-    assert "biodream.phases" in g and "biodream.networks" in g["biodream.phases"]
+    assert "biodream.core.phases" in g and "biodream.core.networks" in g["biodream.core.phases"]
     assert importgraph.cycles(g) == []
 
 
 def test_function_level_imports_are_seen():
     # experiments imports figures at the top; figures reads panels, never experiments
     g = importgraph.graph()
-    assert "biodream.figures" in g["biodream.experiments"]
-    assert "biodream.experiments" not in g["biodream.figures"]
-    assert "biodream.training" in g["biodream.parallel"]  # an import inside a function
+    assert "biodream.experiments.figures" in g["biodream.experiments.runner"]
+    assert "biodream.experiments.runner" not in g["biodream.experiments.figures"]
+    assert (
+        "biodream.run.training" in g["biodream.experiments.parallel"]
+    )  # an import inside a function
+
+
+def test_imports_follow_the_layers():
+    g = importgraph.graph()
+    assert importgraph.layer_violations(g) == []
+    # the check can fail: the core importing the run layer is refused
+    bad = {**g, "biodream.core.phases": g["biodream.core.phases"] | {"biodream.run.training"}}
+    assert importgraph.layer_violations(bad) == ["biodream.core.phases -> biodream.run.training"]
+
+
+def test_the_top_level_shows_the_layers():
+    """At most 12 entries at src/biodream's top level, each a layer or the package's own."""
+    top = sorted(p.name for p in importgraph.PACKAGE.iterdir() if p.name != "__pycache__")
+    assert len(top) <= 12, top
+    layers = {name for name in importgraph.LAYERS if (importgraph.PACKAGE / name).is_dir()}
+    assert layers == {
+        "worlds",
+        "core",
+        "variants",
+        "run",
+        "interop",
+        "diagnostics",
+        "experiments",
+        "cli",
+    }
+
+
+def long_or_wide(source: str, max_lines: int = 80, max_params: int = 10) -> list[str]:
+    """``name (lines, parameters)`` of each function in ``source`` over either bound
+    (``self``/``cls`` not counted, ``*args``/``**kw`` counted one each)."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            a = node.args
+            params = [*a.posonlyargs, *a.args, *a.kwonlyargs, a.vararg, a.kwarg]
+            n = sum(p is not None for p in params)
+            if a.args and a.args[0].arg in ("self", "cls"):
+                n -= 1
+            lines = node.end_lineno - node.lineno + 1
+            if lines > max_lines or n > max_params:
+                out.append(f"{node.name} ({lines} lines, {n} parameters)")
+    return out
+
+
+def test_no_function_is_over_80_lines_or_10_parameters():
+    found = [
+        f"{p.relative_to(importgraph.PACKAGE)}: {f}"
+        for p in sorted(importgraph.PACKAGE.rglob("*.py"))
+        for f in long_or_wide(p.read_text())
+    ]
+    assert found == []
+    # the check can fail
+    wide = "def f(a, b, c, d, e, f, g, h, i, j, *, k):\n    pass\n"
+    assert long_or_wide(wide) == ["f (2 lines, 11 parameters)"]
+    assert long_or_wide("def g():\n" + "    x = 1\n" * 80) == ["g (81 lines, 0 parameters)"]

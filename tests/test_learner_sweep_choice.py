@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from synthetic import RESULTS, load_script, write_done
 
-from biodream.panels import condition_config, condition_dirs, get_panel
+from biodream.experiments.panels import condition_config, condition_dirs, get_panel
 
 SCRIPT = RESULTS / "learner-sweep" / "choose_c.py"
 

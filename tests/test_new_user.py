@@ -42,7 +42,7 @@ def test_the_api_page_example_runs_as_written(tmp_path):
 def test_import_biodream_exports_the_api_lazily():
     code = (
         "import sys, biodream\n"
-        "assert 'biodream.training' not in sys.modules and 'torch' not in sys.modules\n"
+        "assert 'biodream.run.training' not in sys.modules and 'torch' not in sys.modules\n"
         "print(sorted(n for n in biodream.__all__))\n"
         "print(biodream.train.__module__, biodream.resolve.__module__)"
     )
@@ -50,7 +50,7 @@ def test_import_biodream_exports_the_api_lazily():
     assert p.returncode == 0, p.stderr
     for name in ("Config", "resolve", "train", "load_run", "load_metrics", "plot_run", "DreamEnv"):
         assert repr(name) in p.stdout
-    assert "biodream.api biodream.config" in p.stdout
+    assert "biodream.api biodream.core.config" in p.stdout
 
 
 def test_version_and_python_m_biodream():
@@ -131,7 +131,7 @@ def test_reward_plot_legend_names_the_mean_and_the_percentile():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from biodream.figures import reward_curve
+    from biodream.experiments.figures import reward_curve
 
     fig, ax = plt.subplots()
     reward_curve(ax, np.arange(4.0), np.random.default_rng(0).normal(size=(3, 4)), "C0", "run")

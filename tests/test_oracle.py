@@ -2,7 +2,7 @@
 
 The library is run as a user would run it (``resolve`` + ``train``); its records of game 0,
 dream 0 and game 1 are then replayed, realization by realization, through the independent
-per-equation oracle of ``biodream.oracle`` (which carries its own Adam states from one
+per-equation oracle of ``tests/oracle.py`` (which carries its own Adam states from one
 episode to the next), and every per-step variable and every end weight must agree.
 """
 
@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
+from oracle import NEURON_VARS, WEIGHTS, Adam, OracleState, replay_dream, replay_game
 
-from biodream.config import resolve
-from biodream.oracle import NEURON_VARS, WEIGHTS, Adam, OracleState, replay_dream, replay_game
-from biodream.training import train
+from biodream.core.config import resolve
+from biodream.run.training import train
 from biodream.worlds import make_world
 
 BASE = [

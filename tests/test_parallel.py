@@ -11,8 +11,10 @@ import pytest
 import torch
 from conftest import biodream, biodream_here, one_line
 
-from biodream import cli, parallel, stats
-from biodream.sweep import GridPoint, grid_points, parse_grid
+from biodream import cli
+from biodream.experiments import curve_stats as stats
+from biodream.experiments import parallel
+from biodream.experiments.sweep import GridPoint, grid_points, parse_grid
 
 TINY = ["--preset", "debug", "--games", "3", "-B", "2", "--no-progress"]
 
@@ -156,8 +158,8 @@ def test_each_run_is_reported_as_it_finishes_not_at_the_pools_end(tmp_path):
     """``run_tasks(on_done=)`` (what ``reproduce --recorded`` records with) hears of a short
     run while a long one beside it still trains: a pool that reported only at its end would
     show the long run finished at the first report."""
-    from biodream.config import resolve
-    from biodream.runs import run_finished
+    from biodream.core.config import resolve
+    from biodream.run.directory import run_finished
 
     short = resolve("debug", world="toy-bandit", realizations=1, games=1)
     long = resolve("debug", world="toy-bandit", realizations=1, games=400)

@@ -1,4 +1,4 @@
-"""The local learning rules of ``biodream.plasticity`` against independent references.
+"""The local learning rules of ``biodream.core.plasticity`` against independent references.
 
 (a) The world-model rule (SPEC §4) is minus the gradient of its loss, by autodiff, with the
     spike history and the traces held constant (e-prop's "numerical verification", as
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from biodream.plasticity import (
+from biodream.core.plasticity import (
     PolicyEvidence,
     PolicyTrace,
     discounted_future,

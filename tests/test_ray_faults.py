@@ -28,8 +28,8 @@ import pytest
 from conftest import BIODREAM
 from conftest import ENV as BASE_ENV
 
-from biodream.parallel import wait_unlocked
-from biodream.runs import LOCK, checkpoint_games, lock_run, run_finished
+from biodream.experiments.parallel import wait_unlocked
+from biodream.run.directory import LOCK, checkpoint_games, lock_run, run_finished
 
 RAY = Path(sys.executable).with_name("ray")
 B = 2
@@ -123,7 +123,8 @@ def held_run(pid: int) -> Path | None:
 
 
 def free(run: Path) -> bool:
-    """No process holds ``run/.lock`` (:func:`biodream.parallel.wait_unlocked`, not waiting).
+    """No process holds ``run/.lock`` (:func:`biodream.experiments.parallel.wait_unlocked`, not
+    waiting).
     Asked of the lock itself: a dying worker's open files can outlive what /proc shows of
     it."""
     return wait_unlocked(run, 0)

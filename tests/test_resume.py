@@ -23,9 +23,9 @@ import torch
 from conftest import BIODREAM, ENV, biodream_here, one_line
 
 from biodream import cli
-from biodream.config import resolve
-from biodream.runs import RunDir, read_config
-from biodream.training import (
+from biodream.core.config import resolve
+from biodream.run.directory import RunDir, read_config
+from biodream.run.training import (
     STATE_TENSORS,
     build_run,
     game_rows,

@@ -1,4 +1,4 @@
-"""Every learning backend equals the written form of its rule (``biodream.plasticity``).
+"""Every learning backend equals the written form of its rule (``biodream.core.plasticity``).
 
 The world-model rule (SPEC §4) runs by torch.optim.Adam on plasticity's gradients
 (``DenseModelAdam``) or by one compiled pass (``ModelAdam``; ``ReadoutAdam`` where W never
@@ -19,10 +19,10 @@ import numpy as np
 import pytest
 import torch
 
-from biodream.config import AdamConfig, AgentConfig, ModelConfig
-from biodream.networks import Agent, RecurrentInput, WorldModel
-from biodream.optimizers import DenseModelAdam, ModelAdam, ReadoutAdam, compiled_model_adam
-from biodream.plasticity import (
+from biodream.core.config import AdamConfig, AgentConfig, ModelConfig
+from biodream.core.networks import Agent, RecurrentInput, WorldModel
+from biodream.core.optimizers import DenseModelAdam, ModelAdam, ReadoutAdam, compiled_model_adam
+from biodream.core.plasticity import (
     PolicyEvidence,
     PolicyTrace,
     model_gradients,

@@ -9,9 +9,10 @@ import torch
 from safetensors.torch import load_file
 from synthetic import SMALL_PONG, stopped_and_resumed
 
-from biodream import stats, training
-from biodream.config import ConfigError, resolve
-from biodream.training import build_run, train
+from biodream.core.config import ConfigError, resolve
+from biodream.experiments import curve_stats as stats
+from biodream.run import training
+from biodream.run.training import build_run, train
 from biodream.variants.sleep_replay import replay_model
 
 BASE = SMALL_PONG

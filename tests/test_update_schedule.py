@@ -3,8 +3,8 @@ game, read by awake, dream, branched dreams and planning."""
 
 from __future__ import annotations
 
-from biodream.config import resolve
-from biodream.phases import update_schedule
+from biodream.core.config import resolve
+from biodream.core.phases import update_schedule
 
 
 def test_before_and_after_start_learn():

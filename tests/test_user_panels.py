@@ -7,7 +7,7 @@ import pytest
 from conftest import biodream, one_line
 
 import biodream as bd
-from biodream import panels
+from biodream.experiments import panels
 
 PLUGIN = """
 import biodream

@@ -14,7 +14,7 @@ from safetensors import safe_open
 
 import biodream as bd
 from biodream import variants
-from biodream.config import ConfigError
+from biodream.core.config import ConfigError
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "my_variant.py"
 TINY = ["--preset", "debug", "-B", "2", "--games", "4", "--no-progress",

@@ -348,8 +348,8 @@ def test_a_boxing_run_records_which_encoder_it_used(small_encoder, tmp_path):
     import hashlib
     import json
 
-    from biodream.config import resolve
-    from biodream.training import train
+    from biodream.core.config import resolve
+    from biodream.run.training import train
 
     out, _ = small_encoder
     cfg = resolve(

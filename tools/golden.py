@@ -70,7 +70,7 @@ WORLDS = {"pixels": "pong-pixels"}
 
 
 def _digest_run(d: Path) -> dict[str, str]:
-    from biodream.training import load_weights
+    from biodream.run.training import load_weights
 
     w = load_weights(d / "weights.safetensors")
     h = hashlib.sha256()
@@ -94,8 +94,8 @@ def cpu_capability() -> str:
 
 
 def run_cases(names: list[str]) -> dict[str, dict[str, str]]:
-    from biodream.config import resolve
-    from biodream.training import train
+    from biodream.core.config import resolve
+    from biodream.run.training import train
 
     out = {}
     with tempfile.TemporaryDirectory() as tmp:

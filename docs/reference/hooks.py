@@ -33,7 +33,7 @@ def _package(name: str, search_path: str) -> Any:
 
 
 def find(path: str, search_path: str | Path = ROOT / "src") -> Any:
-    """The griffe object of a dotted ``path`` (``biodream.stats.auc``)."""
+    """The griffe object of a dotted ``path`` (``biodream.experiments.curve_stats.auc``)."""
     package, _, rest = path.partition(".")
     obj = _package(package, str(search_path))
     return obj[rest] if rest else obj

@@ -20,6 +20,9 @@ also registers its world model with Gymnasium as ``biodream/Dream-v0``
 from __future__ import annotations
 
 import importlib
+import importlib.abc
+import importlib.util
+import sys
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
@@ -29,18 +32,18 @@ except PackageNotFoundError:  # run from a source tree that is not installed
     __version__ = "0.1.0"
 
 _EXPORTS = {
-    "Config": "biodream.config",
-    "resolve": "biodream.config",
+    "Config": "biodream.core.config",
+    "resolve": "biodream.core.config",
     "train": "biodream.api",
     "load_run": "biodream.api",
     "Run": "biodream.api",
-    "load_metrics": "biodream.stats",
-    "plot_run": "biodream.figures",
+    "load_metrics": "biodream.experiments.curve_stats",
+    "plot_run": "biodream.experiments.figures",
     "DreamEnv": "biodream.interop.dream_env",
-    "Variant": "biodream.hooks",
+    "Variant": "biodream.core.variant",
     "register_variant": "biodream.variants",
-    "Panel": "biodream.panels",
-    "register_panel": "biodream.experiments",
+    "Panel": "biodream.experiments.panels",
+    "register_panel": "biodream.experiments.runner",
 }
 """Exported name → the module that defines it (imported when the name is first used)."""
 
@@ -49,7 +52,66 @@ __all__ = ["__version__", *_EXPORTS]
 DREAM_ENV_ID = "biodream/Dream-v0"
 
 
+MOVED = {
+    "config": "core.config",
+    "neurons": "core.neurons",
+    "plasticity": "core.plasticity",
+    "optimizers": "core.optimizers",
+    "networks": "core.networks",
+    "system": "core.system",
+    "inputs": "core.inputs",
+    "phases": "core.phases",
+    "hooks": "core.variant",
+    "recording": "core.recording",
+    "ceiling": "variants.ceiling",
+    "runs": "run.directory",
+    "safe_io": "run.safe_io",
+    "checkpoints": "run.checkpoints",
+    "verified": "run.trained_state",
+    "trained": "run.trained_networks",
+    "provenance": "run.provenance",
+    "training": "run.training",
+    "panels": "experiments.panels",
+    "scheduling": "experiments.scheduling",
+    "parallel": "experiments.parallel",
+    "stats": "experiments.curve_stats",
+    "figures": "experiments.figures",
+    "sweep": "experiments.sweep",
+    "confirm": "experiments.confirmation",
+    "diagnose": "diagnostics.dream_effect",
+    "counterfactual": "diagnostics.counterfactual",
+    "watch": "diagnostics.dream_viewer",
+    "bench": "diagnostics.bench",
+    "importgraph": "diagnostics.importgraph",
+}
+"""The flat module names of biodream 0.1 → where they live now. ``import biodream.panels``
+(as the committed study scripts in docs/results/ do) gets the same module object as
+``import biodream.experiments.panels``; ``biodream.experiments`` itself is now the package,
+which lends the runner's names."""
+
+
+class _MovedModules(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Resolves ``biodream.<old name>`` to the module it became (:data:`MOVED`)."""
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> Any:
+        old = fullname.removeprefix("biodream.")
+        if fullname.startswith("biodream.") and old in MOVED:
+            return importlib.util.spec_from_loader(fullname, self)
+        return None
+
+    def create_module(self, spec: Any) -> Any:
+        return importlib.import_module("biodream." + MOVED[spec.name.removeprefix("biodream.")])
+
+    def exec_module(self, module: Any) -> None:
+        """The module it resolves to is already executed."""
+
+
+sys.meta_path.append(_MovedModules())
+
+
 def __getattr__(name: str) -> Any:
+    if name in MOVED:
+        return importlib.import_module("biodream." + MOVED[name])
     if name in _EXPORTS:
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
         globals()[name] = value

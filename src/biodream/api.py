@@ -24,11 +24,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .config import Config
+from biodream.core.config import Config
 
 if TYPE_CHECKING:
-    from .interop.dream_env import DreamEnv
-    from .stats import RunMetrics
+    from biodream.experiments.curve_stats import RunMetrics
+    from biodream.interop.dream_env import DreamEnv
 
 
 @dataclass(frozen=True, repr=False)
@@ -50,7 +50,7 @@ class Run:
     def state(self) -> str:
         """``done``, ``running`` (a process holds its lock), ``stopped after k of G games``
         (its last checkpoint) or ``not started``: a quick look at the folder."""
-        from .runs import being_written, checkpoint_games, run_finished
+        from biodream.run.directory import being_written, checkpoint_games, run_finished
 
         if run_finished(self.path):
             return "done"
@@ -68,42 +68,42 @@ class Run:
     def metrics(self) -> RunMetrics:
         """metrics.csv as (realizations, games) arrays: ``.reward``, ``.interactions``,
         ``.columns[name]`` for every column (read afresh each time: a running run grows)."""
-        from .stats import load_metrics
+        from biodream.experiments.curve_stats import load_metrics
 
         return load_metrics(self.path)
 
     @property
     def done(self) -> bool:
         """All games played (the checkpoint and metrics.csv back ``DONE``)."""
-        from .runs import run_finished
+        from biodream.run.directory import run_finished
 
         return run_finished(self.path)
 
     def block_means(self, block: int = 50) -> tuple[Any, Any]:
         """(x, y): x the interactions (in units of 5,000) at the end of each block of
         ``block`` games, y (realizations, blocks) the block means of the reward."""
-        from .stats import block_curve
+        from biodream.experiments.curve_stats import block_curve
 
         x, y, _ = block_curve(self.metrics, block)
         return x, y
 
     def plot(self) -> Path:
         """Draw ``reward.png`` (block means, each realization and their mean); its path."""
-        from .figures import plot_run
+        from biodream.experiments.figures import plot_run
 
         return plot_run(self.path)
 
     def dream_env(self, realization: int = 0, **kwargs: Any) -> DreamEnv:
         """The trained world model of one realization as a ``gymnasium.Env``
         (:class:`biodream.interop.dream_env.DreamEnv`; keyword arguments go to it)."""
-        from .interop.dream_env import DreamEnv
+        from biodream.interop.dream_env import DreamEnv
 
         return DreamEnv(self.path, realization, **kwargs)
 
 
 def load_run(run_dir: Path | str) -> Run:
     """The run in ``run_dir`` (its config.json validated; a bad one is a one-line error)."""
-    from .runs import read_config
+    from biodream.run.directory import read_config
 
     path = Path(run_dir)
     return Run(path, read_config(path))
@@ -219,14 +219,14 @@ def train(
     unless ``resume``): ``biodream train --resume --world ...`` names the world again."""
     import torch
 
-    from .training import train as _train
-    from .worlds.gym_world import user_named
+    from biodream.run.training import train as _train
+    from biodream.worlds.gym_world import user_named
 
     show = interactive() if progress is None else bool(progress)
     bar = _Bar(cfg, Path(out).name) if show else None
     logger = None
     if tensorboard is not None:
-        from .interop.tensorboard import TensorBoardLogger
+        from biodream.interop.tensorboard import TensorBoardLogger
 
         logger = TensorBoardLogger(Path(tensorboard) / Path(out).resolve().name, cfg, out)
     before = torch.get_num_threads()

@@ -16,7 +16,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import (
+from biodream.cli import (
     bench,
     compare,
     diagnose,
@@ -33,7 +33,7 @@ from . import (
     train,
     worlds,
 )
-from .common import (
+from biodream.cli.common import (
     CONFIG_FLAGS,
     ConfigFlag,
     Parser,
@@ -89,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
             "an agent and a world model of LIF neurons learning online with local rules."
         ),
     )
-    from .. import __version__
+    from biodream import __version__
 
     p.add_argument("--version", action="version", version=f"biodream {__version__}")
     p.add_argument(
@@ -109,15 +109,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _USER_ERRORS = (
-    ("biodream.config", "ConfigError"),
-    ("biodream.runs", "RunError"),
-    ("biodream.safe_io", "RunError"),
+    ("biodream.core.config", "ConfigError"),
+    ("biodream.run.directory", "RunError"),
+    ("biodream.run.safe_io", "RunError"),
     ("biodream.worlds.base", "WorldError"),
-    ("biodream.training", "TrainingDiverged"),
-    ("biodream.panels", "ExperimentError"),
-    ("biodream.figures", "FigureError"),
-    ("biodream.stats", "StatsError"),
-    ("biodream.parallel", "TaskError"),
+    ("biodream.run.training", "TrainingDiverged"),
+    ("biodream.experiments.panels", "ExperimentError"),
+    ("biodream.experiments.figures", "FigureError"),
+    ("biodream.experiments.curve_stats", "StatsError"),
+    ("biodream.experiments.parallel", "TaskError"),
     ("biodream.interop", "InteropError"),
 )
 """Errors that end in one line and exit code 2, as (module, class). They are looked up
@@ -161,7 +161,7 @@ def _load_plugins(plugins: list[str]) -> None:
     """``--plugin``: imported here, and named in the environment that workers inherit."""
     if not plugins:
         return
-    from ..variants import PLUGINS_ENV, load_plugins
+    from biodream.variants import PLUGINS_ENV, load_plugins
 
     names = [str(Path(p).resolve()) if p.endswith(".py") else p for p in plugins]
     inherited = [s for s in os.environ.get(PLUGINS_ENV, "").split(os.pathsep) if s]

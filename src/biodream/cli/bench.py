@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .. import config as C
-from ..safe_io import write_text
-from .common import UserError, check_device, command, positive
+from biodream.cli.common import UserError, check_device, command, positive
+from biodream.core import config as C
+from biodream.run.safe_io import write_text
 
 
 def add_parser(sub) -> None:
@@ -16,7 +16,6 @@ def add_parser(sub) -> None:
     b.add_argument("--batches", default="1,10", help="batch sizes B to time, comma-separated")
     b.add_argument("--games", type=positive, default=3, help="games timed per measurement")
     b.add_argument("--large", default="2000,4000", help="large N to time (empty: none)")
-    b.add_argument("--no-oracle", action="store_true", help="skip the numpy oracle timing")
     b.add_argument("--device", default="cpu", help="torch device")
     b.add_argument("--dtype", choices=["float32", "float64"], default="float32")
     b.add_argument("--threads", type=positive, default=1, help="torch CPU threads")
@@ -31,7 +30,7 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..bench import run_bench
+    from biodream.diagnostics.bench import run_bench
 
     def ints(text: str, what: str) -> tuple[int, ...]:
         try:
@@ -43,7 +42,7 @@ def run(a: argparse.Namespace) -> int:
         return vals
 
     if a.trend is not None:
-        from ..bench import format_trend
+        from biodream.diagnostics.bench import format_trend
 
         report = format_trend(Path(a.trend), a.games * 2)
         print(report)
@@ -58,7 +57,6 @@ def run(a: argparse.Namespace) -> int:
         device=a.device,
         dtype=a.dtype,
         large=ints(a.large, "large"),
-        oracle=not a.no_oracle,
         threads=a.threads,
     )
     if a.out:

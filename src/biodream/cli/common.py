@@ -16,7 +16,7 @@ from typing import Any, Literal, get_args, get_origin
 
 from pydantic.fields import FieldInfo
 
-from .. import config as C
+from biodream.core import config as C
 
 
 class UserError(Exception):
@@ -260,7 +260,7 @@ def tensorboard_dir(a: argparse.Namespace) -> Path | None:
         return None
     if os.path.lexists(a.tensorboard) and not Path(a.tensorboard).is_dir():
         raise UserError(f"--tensorboard {a.tensorboard}: not a folder")
-    from ..interop import need
+    from biodream.interop import need
 
     need("torch.utils.tensorboard", "tensorboard", "tensorboard")
     return Path(a.tensorboard)
@@ -320,7 +320,7 @@ def check_device_option(a: argparse.Namespace) -> None:
 
 
 def add_backend_options(p: argparse.ArgumentParser) -> None:
-    """Where the trainings of a command that runs many run (see biodream.parallel)."""
+    """Where the trainings of a command that runs many run (see biodream.experiments.parallel)."""
     p.add_argument(
         "--jobs",
         "-j",
@@ -413,7 +413,7 @@ def n_jobs(a: argparse.Namespace) -> int:
     if a.jobs:
         return a.jobs
     if a.backend == "ray":
-        from ..parallel import ray_cpus
+        from biodream.experiments.parallel import ray_cpus
 
         return ray_cpus(a.address)
     return os.cpu_count() or 1

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..safe_io import ensure_dir, write_text
-from .common import UserError, add_json_option, command, nonneg, print_json
+from biodream.cli.common import UserError, add_json_option, command, nonneg, print_json
+from biodream.run.safe_io import ensure_dir, write_text
 
 
 def add_parser(sub) -> None:
@@ -32,7 +32,7 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from .. import stats
+    from biodream.experiments import curve_stats as stats
 
     runs: dict[str, Path] = {}
     for item in a.runs:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import UserError, command, positive, set_threads
+from biodream.cli.common import UserError, command, positive, set_threads
 
 
 def add_parser(sub) -> None:
@@ -44,7 +44,7 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..diagnose import diagnose
+    from biodream.diagnostics.dream_effect import diagnose
 
     set_threads(None)
     if not Path(a.run_dir).is_dir():
@@ -57,7 +57,7 @@ def run(a: argparse.Namespace) -> int:
         raise UserError(f"--plans {a.plans!r}: every n_fut must be at least 1")
     out = Path(a.out) if a.out else None
     if a.counterfactual:
-        from ..counterfactual import counterfactual
+        from biodream.diagnostics.counterfactual import counterfactual
 
         try:
             ks = tuple(int(x) for x in a.ks.split(",") if x.strip())

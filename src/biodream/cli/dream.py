@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import UserError, command, nonneg, positive, set_threads
+from biodream.cli.common import UserError, command, nonneg, positive, set_threads
 
 
 def add_parser(sub) -> None:
@@ -33,7 +33,7 @@ def add_parser(sub) -> None:
 def run(a: argparse.Namespace) -> int:
     if not Path(a.run_dir).is_dir():  # refused before torch is imported
         raise UserError(f"{a.run_dir}: no such run directory")
-    from ..watch import watch_dream
+    from biodream.diagnostics.dream_viewer import watch_dream
 
     set_threads(None)
     out = Path(a.out) if a.out else None

@@ -5,8 +5,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .. import config as C
-from .common import Parser, check_device, command, nonneg, positive, positive_float, set_threads
+from biodream.cli.common import (
+    Parser,
+    check_device,
+    command,
+    nonneg,
+    positive,
+    positive_float,
+    set_threads,
+)
+from biodream.core import config as C
 
 
 def add_parser(sub) -> None:
@@ -115,15 +123,15 @@ def channel_counts(text: str) -> tuple[int, ...]:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..worlds.atari import default_encoder_dir
-    from ..worlds.encoder_training import EncoderRecipe, train_encoder
+    from biodream.worlds.atari import default_encoder_dir
+    from biodream.worlds.encoder_training import EncoderRecipe, train_encoder
 
     set_threads(a.threads)
     check_device(C.resolve(device=a.device))
     agent = None
     if a.agent_run is not None:
-        from ..watch import agent_frames
-        from ..worlds.encoder_training import TEST_SEED_OFFSET
+        from biodream.diagnostics.dream_viewer import agent_frames
+        from biodream.worlds.encoder_training import TEST_SEED_OFFSET
 
         n_test = max(16, a.agent_frames // 10)
         agent = {

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import UserError, command, nonneg, set_threads
+from biodream.cli.common import UserError, command, nonneg, set_threads
 
 
 def add_parser(sub) -> None:
@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..interop.nir_export import export_nir
+    from biodream.interop.nir_export import export_nir
 
     if a.format != "nir":
         raise UserError(f"unknown export format {a.format!r} (valid: nir)")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import UserError, command
+from biodream.cli.common import UserError, command
 
 
 def add_parser(sub) -> None:
@@ -15,12 +15,12 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..panels import get_panel
+    from biodream.experiments.panels import get_panel
 
     get_panel(a.panel)  # a wrong name or folder is refused before torch is imported
     if not Path(a.dir).is_dir():
         raise UserError(f"{a.dir}: no such directory")
-    from ..experiments import redraw
+    from biodream.experiments.runner import redraw
 
     for p in redraw(a.panel, Path(a.dir)):
         print(p)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from .common import add_json_option, command, print_json
+from biodream.cli.common import add_json_option, command, print_json
 
 
 def add_parser(sub) -> None:
@@ -13,7 +13,7 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..panels import list_panels, panels_data
+    from biodream.experiments.panels import list_panels, panels_data
 
     if a.json:
         print_json(panels_data())

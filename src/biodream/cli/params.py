@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from .. import config as C
-from .common import command, config_value, field_info, preset_configs
+from biodream.cli.common import command, config_value, field_info, preset_configs
+from biodream.core import config as C
 
 
 def add_parser(sub) -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import textwrap
 
-from .. import config as C
-from .common import command
+from biodream.cli.common import command
+from biodream.core import config as C
 
 
 def add_parser(sub) -> None:

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from .common import (
+from biodream.cli.common import (
     SHARED_FLAGS,
     add_backend_options,
     add_run_options,
@@ -144,7 +144,7 @@ def _look(r) -> None:
 
 def _recorded_dir(path: str | None) -> Path | None:
     """``--recorded``: an existing folder, or a clear error."""
-    from ..panels import ExperimentError
+    from biodream.experiments.panels import ExperimentError
 
     if path is None:
         return None
@@ -154,7 +154,7 @@ def _recorded_dir(path: str | None) -> Path | None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..panels import PANELS, ExperimentError, get_panel, select_conditions
+    from biodream.experiments.panels import PANELS, ExperimentError, get_panel, select_conditions
 
     names = (
         [n for n, p in PANELS.items() if p.paper]
@@ -170,7 +170,7 @@ def run(a: argparse.Namespace) -> int:
     else:
         outs = [Path(a.out or "runs") / p.name for p in panels]
     if a.status:
-        from ..experiments import format_status, panel_status
+        from biodream.experiments.runner import format_status, panel_status
 
         rec = _recorded_dir(a.recorded)
         status = {
@@ -186,8 +186,8 @@ def run(a: argparse.Namespace) -> int:
             print(format_status(p, out, status[p.name]))
         return 0
     if a.save_records:
-        from ..panels import condition_dirs
-        from ..scheduling import save_records
+        from biodream.experiments.panels import condition_dirs
+        from biodream.experiments.scheduling import save_records
 
         for p, out in zip(panels, outs, strict=True):
             root = Path(a.save_records) if len(panels) == 1 else Path(a.save_records) / p.name
@@ -196,7 +196,9 @@ def run(a: argparse.Namespace) -> int:
             for d in saved:
                 print(f"  {d}")
         return 0
-    from ..experiments import run_panels  # after the checks above: a refusal needs no torch
+    from biodream.experiments.runner import (
+        run_panels,  # after the checks above: a refusal needs no torch
+    )
 
     set_threads(a.threads)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import add_json_option, command
+from biodream.cli.common import add_json_option, command
 
 
 def add_parser(sub) -> None:
@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..interop.cost import write_report
+    from biodream.interop.cost import write_report
 
     table, path = write_report(Path(a.run_dir), a.out)
     if a.json:

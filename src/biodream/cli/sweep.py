@@ -6,8 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from .. import config as C
-from .common import (
+from biodream.cli.common import (
     UserError,
     add_backend_options,
     add_config_flags,
@@ -18,6 +17,7 @@ from .common import (
     set_threads,
     tensorboard_dir,
 )
+from biodream.core import config as C
 
 
 def add_parser(sub) -> None:
@@ -45,8 +45,8 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..sweep import parse_grid, run_sweep
-    from ..worlds import WORLDS
+    from biodream.experiments.sweep import parse_grid, run_sweep
+    from biodream.worlds import WORLDS
 
     grid = parse_grid(a.grid)
     set_threads(a.threads)

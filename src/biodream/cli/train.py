@@ -6,8 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from .. import config as C
-from .common import (
+from biodream.cli.common import (
     CONFIG_FLAGS,
     SHARED_FLAGS,
     UserError,
@@ -22,6 +21,7 @@ from .common import (
     make_config,
     tensorboard_dir,
 )
+from biodream.core import config as C
 
 EXAMPLES = """\
 examples:
@@ -78,8 +78,8 @@ def _resume_config(a: argparse.Namespace, run_dir: Path) -> C.Config:
     """The saved config of ``run_dir`` for ``--resume``. Options that would change it are
     refused, naming the keys; ``--device`` and ``--checkpoint-every`` apply to this session
     (config.json keeps the saved values)."""
-    from ..runs import SESSION_KEYS, read_config
-    from ..scheduling import config_differences
+    from biodream.experiments.scheduling import config_differences
+    from biodream.run.directory import SESSION_KEYS, read_config
 
     saved = read_config(run_dir)
     diffs = []
@@ -100,7 +100,7 @@ def _resume_config(a: argparse.Namespace, run_dir: Path) -> C.Config:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..worlds import WORLDS
+    from biodream.worlds import WORLDS
 
     if a.resume:
         run_dir = Path(a.resume)
@@ -112,7 +112,7 @@ def run(a: argparse.Namespace) -> int:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         run_dir = Path(a.out) if a.out else Path("runs") / f"{cfg.world.replace(':', '-')}__{stamp}"
     check_device(cfg)
-    from ..api import train  # the public API: what a notebook's biodream.train does
+    from biodream.api import train  # the public API: what a notebook's biodream.train does
 
     t0 = time.time()
     run = train(
@@ -148,7 +148,7 @@ def _names_world(a: argparse.Namespace, cfg: C.Config) -> bool:
 
 def _summary(run) -> None:
     """The mean reward of the first and last k games (k: a quarter of them, at most 50)."""
-    from ..stats import StatsError
+    from biodream.experiments.curve_stats import StatsError
 
     try:
         reward = run.metrics.reward

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from .common import command
+from biodream.cli.common import command
 
 
 def add_parser(sub) -> None:
@@ -12,7 +12,7 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from ..worlds import WORLDS
+    from biodream.worlds import WORLDS
 
     for name, desc in WORLDS.items():
         print(f"{name:16s} {desc}")

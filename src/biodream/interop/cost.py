@@ -37,7 +37,7 @@ import json
 import math
 from pathlib import Path
 
-from . import InteropError
+from biodream.interop import InteropError
 
 PJ_PER_SYNOP = 23.6
 SOURCE = (
@@ -48,8 +48,8 @@ SOURCE = (
 
 def _shapes(run_dir: Path) -> dict[str, tuple[int, ...]]:
     """The shapes of the run's trained tensors, read by the verified loader."""
-    from ..runs import RunError
-    from ..verified import trained_tensors
+    from biodream.run.directory import RunError
+    from biodream.run.trained_state import trained_tensors
 
     try:
         t, _ = trained_tensors(run_dir)
@@ -65,7 +65,7 @@ def _mean(rows: list[dict], key: str, where=lambda r: True) -> float:
 
 def _metrics_rows(path: Path) -> list[dict]:
     """The rows of a run's metrics.csv, each checked (a damaged file is one InteropError)."""
-    from ..safe_io import RunError, read_text
+    from biodream.run.safe_io import RunError, read_text
 
     if not path.exists():
         raise InteropError(f"{path.parent}: no metrics.csv yet")
@@ -88,7 +88,7 @@ def _metrics_rows(path: Path) -> list[dict]:
 
 def _dreamed_fraction(cfg, rows: list[dict]) -> float:
     """The fraction of the rows (games) after which the dreams ran: those with a
-    ``dream_return`` (empty: no dream; :func:`biodream.training.play_game` dreams from game
+    ``dream_return`` (empty: no dream; :func:`biodream.run.training.play_game` dreams from game
     0 with ``agent.update_every_episode``, else from ``start_learn``). A metrics.csv without
     the column: that schedule, from the config."""
     if not cfg.phases.n_dreams:
@@ -134,7 +134,7 @@ def _per_game(
 
 def cost_report(run_dir: Path | str) -> dict:
     """The numbers of the cost report as a dict (written as ``cost.json``)."""
-    from ..runs import read_config
+    from biodream.run.directory import read_config
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -251,7 +251,7 @@ def format_report(rep: dict) -> str:
 def write_report(run_dir: Path | str, out: Path | str | None = None) -> tuple[str, Path]:
     """Compute the report, write it as JSON (default RUN_DIR/cost.json); return (table, path)."""
     rep = cost_report(run_dir)
-    from ..safe_io import write_text
+    from biodream.run.safe_io import write_text
 
     path = Path(out) if out else Path(run_dir) / "cost.json"
     write_text(path, json.dumps(rep, indent=1) + "\n")

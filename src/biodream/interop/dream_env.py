@@ -36,8 +36,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from ..inputs import InputCode, n_inputs
-from . import InteropError, need
+from biodream.core.inputs import InputCode, n_inputs
+from biodream.interop import InteropError, need
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -47,9 +47,9 @@ else:
 
 def load_world_model(run_dir: Path | str, realization: int = 0, device: str = "cpu"):
     """(cfg, spec, WorldModel with the trained weights of one realization, ξ_min, ξ_max)."""
-    from ..networks import STATE_TENSORS, WorldModel
-    from ..phases import INIT, Streams
-    from ..trained import trained_realization
+    from biodream.core.networks import STATE_TENSORS, WorldModel
+    from biodream.core.phases import INIT, Streams
+    from biodream.run.trained_networks import trained_realization
 
     cfg, b, t, spec = trained_realization(run_dir, realization)
     path = Path(run_dir) / "weights.safetensors"
@@ -119,7 +119,7 @@ class DreamEnv(gym.Env):
         self.xi = np.zeros(spec.dim, np.float32)
         self.t = 0
         if render_mode == "rgb_array":
-            from ..worlds import make_world
+            from biodream.worlds import make_world
 
             self._world = make_world(cfg.world, cfg.seed, **cfg.world_options)
 
@@ -130,7 +130,7 @@ class DreamEnv(gym.Env):
         return xi
 
     def _model_input(self, xi: np.ndarray) -> torch.Tensor:
-        """What the model reads of ξ, as the run's networks read it (:mod:`biodream.inputs`),
+        """What the model reads of ξ, as the run's networks read it (:mod:`biodream.core.inputs`),
         in the model's dtype: (1, n_in)."""
         x = torch.as_tensor(np.asarray(xi, np.float64)[None], dtype=self._dtype)
         return self.input_code(x.to(self.model.device))

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import need
+from biodream.interop import need
 
 MODULES = ("agent", "model")
 
@@ -112,7 +112,7 @@ def module_graph(kind: str, c, W, W_in, readouts: dict, input_name: str, world: 
 
 def export_graphs(run_dir: Path | str, realization: int = 0) -> dict:
     """{module: NIR graph} of one realization of a trained run."""
-    from ..trained import trained_realization
+    from biodream.run.trained_networks import trained_realization
 
     cfg, b, weights, spec = trained_realization(run_dir, realization)
     t = {k: v[b].double().numpy() for k, v in weights.items()}
@@ -123,7 +123,7 @@ def export_graphs(run_dir: Path | str, realization: int = 0) -> dict:
         "xi_scale": np.asarray(spec.xi_scale, float).tolist(),
         "actions": spec.n_actions,
         "realization": realization,
-        "input_code": cfg.inputs.model_dump(),  # biodream.inputs: what W_in reads
+        "input_code": cfg.inputs.model_dump(),  # biodream.core.inputs: what W_in reads
     }
     a, m = cfg.agent, cfg.model
     return {
@@ -154,7 +154,7 @@ def export_nir(
     """Write ``<out>/agent.nir`` and ``<out>/model.nir`` (default out: RUN_DIR/nir)."""
     nir = need("nir", "nir")
     graphs = export_graphs(run_dir, realization)
-    from ..safe_io import ensure_dir, write_with
+    from biodream.run.safe_io import ensure_dir, write_with
 
     root = Path(out) if out else Path(run_dir)
     out = ensure_dir(Path(out) if out else Path(run_dir) / "nir", root)
@@ -211,11 +211,11 @@ def snntorch_profile(graph):
 
 
 def biodream_spikes(graph, x: np.ndarray) -> np.ndarray:
-    """Spikes (T, N) of biodream's own dynamics (:func:`biodream.neurons.lif_step`, float64)
+    """Spikes (T, N) of biodream's own dynamics (:func:`biodream.core.neurons.lif_step`, float64)
     driven by inputs x (T, n_in), with the parameters and weights read from the graph."""
     import torch
 
-    from ..neurons import LIFParameters, lif_init, lif_step
+    from biodream.core.neurons import LIFParameters, lif_init, lif_step
 
     meta = graph.metadata
     dec = json.loads(meta["decay"]) if isinstance(meta["decay"], str) else meta["decay"]

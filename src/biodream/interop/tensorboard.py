@@ -29,7 +29,7 @@ time/fps                  the same, as SB3 names it (an integer, as SB3 writes i
 
 With a config, the run's folder also holds its hyperparameters: the HPARAMS plugin's
 table (every config.json entry, dotted) against ``charts/episodic_return``, and CleanRL's
-``hyperparameters`` text. Hooked into :func:`biodream.training.train` through ``on_rows``.
+``hyperparameters`` text. Hooked into :func:`biodream.run.training.train` through ``on_rows``.
 """
 
 from __future__ import annotations
@@ -43,12 +43,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import need
+from biodream.interop import need
 
 if TYPE_CHECKING:
     from torch.utils.tensorboard import SummaryWriter
 
-    from ..config import Config
+    from biodream.core.config import Config
 
 TAGS = {
     "reward": "charts/episodic_return",

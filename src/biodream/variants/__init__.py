@@ -1,8 +1,8 @@
 """Research variants beside the paper's phases: one module and one config key each, behind
-the hooks of :mod:`biodream.hooks` that the phases call.
+the hooks of :mod:`biodream.core.variant` that the phases call.
 
 A built-in variant is one module here with a ``make(system)`` that returns its
-:class:`~biodream.hooks.Variant` (None when its config key is off), and its name in
+:class:`~biodream.core.variant.Variant` (None when its config key is off), and its name in
 :data:`MODULES`; the order of :data:`MODULES` is the order in which hooks run.
 
 A variant of the user's own is registered from the user's file with
@@ -26,13 +26,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..config import ConfigError
-from ..hooks import Variant, Variants
-from . import baseline, branch, critic, dream_adam, emulator, gate, replay, sleep_replay, stop
+from biodream.core.config import ConfigError
+from biodream.core.variant import Variant, Variants
+from biodream.variants import (
+    baseline,
+    branch,
+    critic,
+    dream_adam,
+    emulator,
+    gate,
+    replay,
+    sleep_replay,
+    stop,
+)
 
 if TYPE_CHECKING:
-    from ..config import Config
-    from ..phases import System
+    from biodream.core.config import Config
+    from biodream.core.phases import System
 
 MODULES = (replay, critic, dream_adam, gate, baseline, stop, branch, emulator, sleep_replay)
 """The built-in variants, in the order their hooks run (an awake game's extra updates:
@@ -47,7 +57,8 @@ before a run's variants are built: set by ``biodream --plugin``, inherited by it
 @dataclass(frozen=True)
 class UserVariant:
     """A registered variant of the user's: ``make(system, options)`` returns its
-    :class:`~biodream.hooks.Variant`; ``defaults`` are its options (the only keys allowed)."""
+    :class:`~biodream.core.variant.Variant`; ``defaults`` are its options (the only keys
+    allowed)."""
 
     name: str
     make: Callable[[Any, dict[str, Any]], Variant]
@@ -65,8 +76,8 @@ def register_variant(
 ) -> Any:
     """Register a variant of your own under ``name`` (lower case, digits, ``_``), so that
     ``Config.variants[name]`` (``--set variants.NAME.OPTION=VALUE``) turns it on.
-    ``make(system, options)`` builds its :class:`~biodream.hooks.Variant` for a run's
-    :class:`~biodream.system.System`; ``options`` are ``defaults`` updated by the config's.
+    ``make(system, options)`` builds its :class:`~biodream.core.variant.Variant` for a run's
+    :class:`~biodream.core.system.System`; ``options`` are ``defaults`` updated by the config's.
     Used as a call or as a decorator of ``make``; registering a name again replaces it
     (a re-imported file), a built-in name is refused."""
     if not isinstance(name, str) or not _NAME.match(name):

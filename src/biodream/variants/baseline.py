@@ -1,7 +1,7 @@
 """``phases.dream_baseline``: a running reward baseline in dreams and plans.
 
 The evidence of an imagined step gets r - b (or (r - b) / σ with
-``phases.dream_baseline_scale``), :func:`biodream.plasticity.reward_baseline`; b and σ² are
+``phases.dream_baseline_scale``), :func:`biodream.core.plasticity.reward_baseline`; b and σ² are
 one per realization, carried across dreams and games (checkpoint ``dream.baseline``,
 ``dream.baseline_var``)."""
 
@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import torch
 
-from ..hooks import Variant
-from ..plasticity import reward_baseline
+from biodream.core.plasticity import reward_baseline
+from biodream.core.variant import Variant
 
 
 class Baseline(Variant):

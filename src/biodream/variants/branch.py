@@ -13,10 +13,20 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from ..hooks import Variant, Variants
-from ..neurons import LIFState
-from ..phases import ACTION, BRANCH, XI0, Carry, GameInputs, System, Uniforms, _u, imagine
-from ..recording import NullRecorder
+from biodream.core.neurons import LIFState
+from biodream.core.phases import (
+    ACTION,
+    BRANCH,
+    XI0,
+    Carry,
+    GameInputs,
+    System,
+    Uniforms,
+    _u,
+    imagine,
+)
+from biodream.core.recording import NullRecorder
+from biodream.core.variant import Variant, Variants
 
 WARMUP_CACHE = True
 """Read the model's warm-up from :func:`model_warmup` (False: step it in every branch, as
@@ -55,7 +65,7 @@ class BranchStart(NamedTuple):
 
 _WARM: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 """Per world model, its :func:`model_warmup` of the last game asked for: (inputs, the
-model's :meth:`~biodream.networks.SpikingModule.dynamics_key`, states)."""
+model's :meth:`~biodream.core.networks.SpikingModule.dynamics_key`, states)."""
 
 
 def model_warmup(system: System, inputs: GameInputs) -> LIFState:
@@ -155,7 +165,7 @@ def branch(
     """Branched dream k after game ``game`` (module docstring), under the run's variants
     ``hooks``. A source that steps the
     emulator adds its steps to ``result.dream_sim_steps`` (a
-    :class:`biodream.phases.GameResult`) when given. ``trace``, if a dict, receives the
+    :class:`biodream.core.phases.GameResult`) when given. ``trace``, if a dict, receives the
     dream's steps (:class:`_Trace`, and the source's own entries) and ``start`` (the agent
     step j of each realization). Returns the credited Σ r (B,)."""
     cfg, ph = system.cfg, system.cfg.phases

@@ -1,7 +1,7 @@
 """``agent.critic``: a value V = R^V s̄ (R^V from 0) that the agent's
 evidence keeps per step, learning by TD(λ_V) from every real game, from game 0: one Adam
 ascent step on R^V along Σ_t δ_t z_t of the game's steps
-(:meth:`biodream.plasticity.PolicyEvidence.value_gradient`). Checkpointed under
+(:meth:`biodream.core.plasticity.PolicyEvidence.value_gradient`). Checkpointed under
 ``agent.critic.R_V`` and ``agent.critic.R_V.adam.*``."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..hooks import Variant
-from ..neurons import readout
-from ..optimizers import BatchedAdam
+from biodream.core.neurons import readout
+from biodream.core.optimizers import BatchedAdam
+from biodream.core.variant import Variant
 
 PREFIX = "agent.critic."
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import torch
 
-from ..hooks import Variant
-from ..optimizers import BatchedAdam
+from biodream.core.optimizers import BatchedAdam
+from biodream.core.variant import Variant
 
 PREFIX = "agent.dream."
 

@@ -1,5 +1,5 @@
 """``phases.branch_dynamics=emulator`` and ``phases.branch_reward=emulator`` (the
-ceiling of dreaming, :mod:`biodream.ceiling`): a branched dream's source (the ``source``
+ceiling of dreaming, :mod:`biodream.variants.ceiling`): a branched dream's source (the ``source``
 hook) that runs the real emulator, restored (RNG included) to its state at the branch start
 and stepped on the agent's actions. With the emulator's dynamics it moves ξ; with its reward
 the dream credits r*_t = r_trace r*_t-1 + r_t of the emulator's rewards, r* carried from the
@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..hooks import Variant
-from ..phases import ModelWorld
-from ..plasticity import reward_trace
-from ..worlds.base import step_all
+from biodream.core.phases import ModelWorld
+from biodream.core.plasticity import reward_trace
+from biodream.core.variant import Variant
+from biodream.worlds.base import step_all
 
 
 def r_star_before(rewards: torch.Tensor, L: torch.Tensor, r_trace: float) -> torch.Tensor:

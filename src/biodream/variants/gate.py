@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..hooks import Variant
+from biodream.core.variant import Variant
 
 GATE_GAMES = 10
 """Games in the model's recent awake error."""

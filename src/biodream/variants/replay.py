@@ -4,7 +4,7 @@ a dream's update would be; no model use."""
 
 from __future__ import annotations
 
-from ..hooks import Variant
+from biodream.core.variant import Variant
 
 
 class Replay(Variant):

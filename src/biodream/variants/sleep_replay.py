@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import torch
 
-from ..hooks import Variant
-from ..networks import Transition
-from ..phases import GameInputs, System, _u
-from ..system import SLEEP_REPLAY
+from biodream.core.networks import Transition
+from biodream.core.phases import GameInputs, System, _u
+from biodream.core.system import SLEEP_REPLAY
+from biodream.core.variant import Variant
 
 
 def replay_model(system: System, inputs: GameInputs, k: int) -> None:

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import torch
 
-from ..config import ConfigError
-from ..hooks import Variant
-from ..worlds.base import IN_PLAY
+from biodream.core.config import ConfigError
+from biodream.core.variant import Variant
+from biodream.worlds.base import IN_PLAY
 
 
 class Stop(Variant):

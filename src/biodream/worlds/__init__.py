@@ -99,7 +99,7 @@ def is_atari(name: str) -> bool:
 
 
 def world_defaults(name: str) -> dict[str, dict[str, int]]:
-    """The world's own defaults, applied by :func:`biodream.config.resolve` to each key the
+    """The world's own defaults, applied by :func:`biodream.core.config.resolve` to each key the
     user does not set: none for Atari games (the preset's: 20 NOOP start-up frames, the
     NOOPs of SPEC §6 after which Pong serves, and learning from the preset's game). For
     every other world, no start-up frames (its "action 0" is no NOOP, and its episode can

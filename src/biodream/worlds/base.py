@@ -128,7 +128,7 @@ class World(ABC):
 
     def clone_state(self) -> Any:
         """The state of the environment now, random streams included, to go back to with
-        :meth:`restore_state` in this process (the ceiling dreams, :mod:`biodream.ceiling`,
+        :meth:`restore_state` in this process (the ceiling dreams, :mod:`biodream.variants.ceiling`,
         branch from it); default: :meth:`get_state`'s bytes."""
         return self.get_state()
 

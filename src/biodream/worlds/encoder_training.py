@@ -47,8 +47,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from biodream.provenance import provenance
-from biodream.safe_io import save_figure, write_bytes, write_text
+from biodream.run.provenance import provenance
+from biodream.run.safe_io import save_figure, write_bytes, write_text
 from biodream.worlds.atari import (
     FRAMESKIP,
     STICKY,
@@ -476,7 +476,8 @@ def train_encoder(
     save it to ``out``, report: what ``biodream encoder train`` runs (``out`` None: where
     the pixel worlds look, :func:`biodream.worlds.atari.default_encoder_dir` of the arch).
     ``agent``: frames of a trained agent's games to add, ``{"run": its run dir, "train":
-    (n, H, W) uint8, "test": (m, H, W) uint8}`` (from :func:`biodream.watch.agent_frames`,
+    (n, H, W) uint8, "test": (m, H, W) uint8}`` (from
+    :func:`biodream.diagnostics.dream_viewer.agent_frames`,
     held-out games from another env seed): the train frames join the random-policy ones,
     the test frames get their own held-out metrics (``held_out_agent``). Prints and returns
     the held-out metrics (also in ``out/metrics.json`` and the encoder's metadata). Bad

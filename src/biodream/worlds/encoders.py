@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from biodream.safe_io import (
+from biodream.run.safe_io import (
     RunError,
     ensure_dir,
     memory_limit,
@@ -421,7 +421,7 @@ class AutoencoderEncoder(Encoder):
 
 def save_encoder(path: str | Path, model: AnyAutoencoder, meta: dict[str, Any]) -> Path:
     """Write ``path/encoder.safetensors`` + ``path/encoder.json``; returns the directory.
-    Through :mod:`biodream.safe_io`: each file replaced atomically, never written through a
+    Through :mod:`biodream.run.safe_io`: each file replaced atomically, never written through a
     link planted in its place."""
     from safetensors.torch import save
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import World, WorldError, WorldSpec
+from biodream.worlds.base import World, WorldError, WorldSpec
 
 
 class ToyBandit(World):
