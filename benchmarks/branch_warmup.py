@@ -13,7 +13,8 @@ import time
 import numpy as np
 import torch
 
-from biodream.experiments.panels import condition_config, get_panel
+from biodream.experiments.panels import condition_config
+from biodream.experiments.registry import get_panel
 from biodream.run import training
 from biodream.variants import branch
 

@@ -10,9 +10,11 @@ import torch
 from synthetic import write_done
 
 from biodream.experiments import curve_stats as stats
-from biodream.experiments import panels, scheduling
+from biodream.experiments import registry as panels
 from biodream.experiments import runner as experiments
-from biodream.experiments.panels import PANELS, condition_config, condition_dirs
+from biodream.experiments import scheduling, studies
+from biodream.experiments.panels import condition_config, condition_dirs
+from biodream.experiments.registry import PANELS
 from biodream.experiments.runner import run_panel
 
 
@@ -124,7 +126,8 @@ def test_the_learner_sweep_runs_at_tiny_size(tmp_path):
 def test_only_takes_labels_with_commas():
     """--only splits at commas; a label with commas of its own is put back together."""
     from biodream.cli import build_parser
-    from biodream.experiments.panels import PANELS, select_conditions
+    from biodream.experiments.panels import select_conditions
+    from biodream.experiments.registry import PANELS
 
     p = PANELS["ceiling-screening"]
     text = "10 short dreams of 5,ceiling: emulator dynamics, true reward"
@@ -146,7 +149,7 @@ def test_a_learner_without_model_use_is_the_same_with_its_model_frozen(tmp_path)
     from biodream.core.config import resolve
     from biodream.run.training import train
 
-    sets = panels._learner(2.0, 1)
+    sets = studies._learner(2.0, 1)
     runs = {}
     for name, extra in (("frozen", []), ("learning", ["model.freeze_after=null"])):
         small = ["agent.start_learn=1", "agent.N=60", "model.N=60"]

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from synthetic import RESULTS, load_script, write_done
 
-from biodream.experiments import panels
+from biodream.experiments import registry as panels
 from biodream.experiments.panels import condition_config, condition_dirs
 from biodream.experiments.scheduling import condition_tasks
 

@@ -467,7 +467,8 @@ def test_reproduce_status_shows_each_condition_and_trains_nothing(tmp_path):
     from safetensors.torch import save_file
     from synthetic import write_done
 
-    from biodream.experiments.panels import condition_config, condition_dirs, get_panel
+    from biodream.experiments.panels import condition_config, condition_dirs
+    from biodream.experiments.registry import get_panel
 
     panel = get_panel("fig3d")  # five conditions
     dirs = list(condition_dirs(panel, tmp_path).items())

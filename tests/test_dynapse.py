@@ -217,7 +217,8 @@ def test_the_dynapse_panel_is_the_issues_protocol():
     """Five conditions on the dynapse preset: each differs from no dreaming only in what its
     label names; the contrasts include dreaming against the equal-updates control."""
     from biodream.experiments import scheduling
-    from biodream.experiments.panels import PANELS, condition_config
+    from biodream.experiments.panels import condition_config
+    from biodream.experiments.registry import PANELS
 
     p = PANELS["dynapse"]
     assert (p.games, p.realizations, p.world, p.paper) == (2000, 10, "pong-ram", False)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from synthetic import RESULTS, load_script, write_done
 
-from biodream.experiments import panels
+from biodream.experiments import registry as panels
 from biodream.experiments.panels import condition_config, condition_dirs
 
 HERE = RESULTS / "dynapse-confirm"

@@ -15,16 +15,17 @@ from synthetic import write_done, write_metrics
 
 from biodream.core.config import known_keys, resolve
 from biodream.experiments import curve_stats as stats
-from biodream.experiments import panels, scheduling
+from biodream.experiments import registry as panels
 from biodream.experiments import runner as experiments
+from biodream.experiments import scheduling
 from biodream.experiments.panels import (
-    PANELS,
     ExperimentError,
     Panel,
     condition_config,
     condition_dirs,
     slug,
 )
+from biodream.experiments.registry import PANELS
 from biodream.experiments.runner import run_panel
 from biodream.experiments.scheduling import condition_tasks
 from biodream.run.directory import RECORD_FILES, done_record

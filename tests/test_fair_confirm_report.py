@@ -16,14 +16,10 @@ import pytest
 from synthetic import RESULTS, load_script
 
 from biodream.experiments import curve_stats as stats
-from biodream.experiments import panels
-from biodream.experiments.panels import (
-    FAIR_FAMILIES,
-    condition_config,
-    condition_dirs,
-    fair_screening,
-)
+from biodream.experiments import registry as panels
+from biodream.experiments.panels import condition_config, condition_dirs
 from biodream.experiments.scheduling import condition_tasks
+from biodream.experiments.studies import FAIR_FAMILIES, fair_screening
 
 SCRIPT = RESULTS / "fair-confirm" / "report.py"
 CHOSEN = {

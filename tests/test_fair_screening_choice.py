@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 from synthetic import RESULTS, load_script, write_metrics
 
-from biodream.experiments.panels import condition_dirs, fair_screening
+from biodream.experiments.panels import condition_dirs
+from biodream.experiments.studies import fair_screening
 
 SCRIPT = RESULTS / "fair-screening" / "choose.py"
 R, G = 10, 1000

@@ -14,7 +14,8 @@ from synthetic import write_done as write_run
 
 from biodream.core.config import resolve
 from biodream.experiments import figures
-from biodream.experiments.panels import PANELS, condition_config, condition_dirs
+from biodream.experiments.panels import condition_config, condition_dirs
+from biodream.experiments.registry import PANELS
 from biodream.experiments.runner import redraw
 from biodream.worlds.base import World, WorldSpec
 

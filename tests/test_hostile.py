@@ -402,7 +402,7 @@ def test_a_second_sweep_of_one_folder_is_refused(tmp_path):
 def test_two_panels_in_one_folder_take_its_lock_once(tmp_path):
     """Inspection panels may share a folder: one reproduce of both locks it once (a second
     flock of the same file in the same process would refuse the process itself)."""
-    from biodream.experiments.panels import PANELS
+    from biodream.experiments.registry import PANELS
     from biodream.experiments.runner import run_panels
 
     out = tmp_path / "inspection"

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 from synthetic import RESULTS, load_script, write_done
 
-from biodream.experiments.panels import condition_config, condition_dirs, get_panel
+from biodream.experiments.panels import condition_config, condition_dirs
+from biodream.experiments.registry import get_panel
 
 SCRIPT = RESULTS / "learner-sweep" / "choose_c.py"
 

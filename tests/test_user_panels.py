@@ -7,7 +7,7 @@ import pytest
 from conftest import biodream, one_line
 
 import biodream as bd
-from biodream.experiments import panels
+from biodream.experiments import registry as panels
 
 PLUGIN = """
 import biodream

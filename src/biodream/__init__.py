@@ -71,7 +71,7 @@ MOVED = {
     "trained": "run.trained_networks",
     "provenance": "run.provenance",
     "training": "run.training",
-    "panels": "experiments.panels",
+    "panels": "experiments.registry",
     "scheduling": "experiments.scheduling",
     "parallel": "experiments.parallel",
     "stats": "experiments.curve_stats",

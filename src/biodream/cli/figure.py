@@ -15,7 +15,7 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from biodream.experiments.panels import get_panel
+    from biodream.experiments.registry import get_panel
 
     get_panel(a.panel)  # a wrong name or folder is refused before torch is imported
     if not Path(a.dir).is_dir():

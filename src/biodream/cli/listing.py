@@ -13,7 +13,7 @@ def add_parser(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from biodream.experiments.panels import list_panels, panels_data
+    from biodream.experiments.registry import list_panels, panels_data
 
     if a.json:
         print_json(panels_data())

@@ -154,7 +154,8 @@ def _recorded_dir(path: str | None) -> Path | None:
 
 
 def run(a: argparse.Namespace) -> int:
-    from biodream.experiments.panels import PANELS, ExperimentError, get_panel, select_conditions
+    from biodream.experiments.panels import ExperimentError, select_conditions
+    from biodream.experiments.registry import PANELS, get_panel
 
     names = (
         [n for n, p in PANELS.items() if p.paper]

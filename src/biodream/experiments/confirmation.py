@@ -21,13 +21,8 @@ from biodream.core.config import Config, load_config
 from biodream.experiments import curve_stats as stats
 from biodream.experiments.curve_stats import Contrast, StatsError
 from biodream.experiments.figures import FigureError, held_realizations, run_config
-from biodream.experiments.panels import (
-    ExperimentError,
-    Panel,
-    condition_config,
-    condition_dirs,
-    get_panel,
-)
+from biodream.experiments.panels import ExperimentError, Panel, condition_config, condition_dirs
+from biodream.experiments.registry import get_panel
 from biodream.experiments.scheduling import config_differences
 
 IGNORED = ("device", "checkpoint_every", "record")

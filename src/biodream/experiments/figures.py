@@ -35,7 +35,8 @@ from matplotlib.colors import to_rgb  # noqa: E402
 
 from biodream.core.config import Config, load_config  # noqa: E402
 from biodream.experiments import curve_stats as stats  # noqa: E402
-from biodream.experiments.panels import Panel, condition_dirs, get_panel  # noqa: E402
+from biodream.experiments.panels import Panel, condition_dirs
+from biodream.experiments.registry import get_panel  # noqa: E402
 from biodream.run.safe_io import RunError, load_npz, save_figure  # noqa: E402
 
 if TYPE_CHECKING:

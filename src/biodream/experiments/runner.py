@@ -23,15 +23,13 @@ from biodream.core.config import Config
 from biodream.experiments import curve_stats as stats
 from biodream.experiments import figures
 from biodream.experiments.panels import (
-    BUILTIN_PANELS,
-    PANELS,
     ExperimentError,
     Panel,
     condition_config,
     condition_dirs,
-    get_panel,
     slug,
 )
+from biodream.experiments.registry import BUILTIN_PANELS, PANELS, get_panel
 from biodream.experiments.scheduling import (
     copy_run,
     execute_tasks,
@@ -589,7 +587,7 @@ def _check_panel_dir(panel: Panel, out: Path) -> None:
     """Before anything is drawn: every file ``redraw`` writes can be written (no folder in
     its place), and ``out`` is not the folder of another panel with stats (a curve panel
     would overwrite that panel's stats.csv / stats.txt)."""
-    from biodream.experiments.panels import PANELS
+    from biodream.experiments.registry import PANELS
 
     names = [f"{panel.name}.png", f"{panel.name}.pdf", "stats.csv", "stats.txt", "contrasts.txt"]
     for n in names:

@@ -23,7 +23,8 @@ from typing import Any
 from biodream.core.config import Config, load_config
 from biodream.experiments import parallel
 from biodream.experiments.curve_stats import condition_runs
-from biodream.experiments.panels import PANELS, ExperimentError
+from biodream.experiments.panels import ExperimentError
+from biodream.experiments.registry import PANELS
 from biodream.run.directory import (
     LOCK,
     RECORD_FILES,
