@@ -5,7 +5,7 @@ parameters are read from a config dict, as saved in a run's ``config.json``). It
 recorded awake game or dream through the SPEC's equations, in the step order of
 ``docs/CONTRACTS.md``, and returns every per-step variable under the record's names, so a
 test can compare the library's record with it step by step. It is a test reference, not part
-of the package: ``tests/test_oracle.py`` compares with it and ``benchmarks/oracle_speed.py``
+of the package: ``tests/core/test_oracle.py`` compares with it and ``benchmarks/oracle_speed.py``
 times it.
 
 What the oracle takes from the record (what it cannot know): the world data (ξ, the

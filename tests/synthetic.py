@@ -99,3 +99,61 @@ def stopped_and_resumed(cfg, out: Path, monkeypatch, at: int = 2) -> Path:
         training.train(cfg, out, progress=False)
     monkeypatch.setattr(training, "play_game", real)
     return Path(training.train(cfg, out, progress=False, resume=True))
+
+
+def run(tmp_path: Path, name: str, sets=(), games=2, B=2, offset=0, record=(0, 1)):
+    """Train SMALL_PONG + ``sets`` in float64 into ``tmp_path/name``, recording ``record``:
+    (run dir, {record stem: {key: array}})."""
+    from biodream.core.config import resolve
+    from biodream.run.training import train
+
+    cfg = resolve(
+        "authors",
+        SMALL_PONG + list(sets),
+        world="pong-ram",
+        realizations=B,
+        realization_offset=offset,
+        games=games,
+        dtype="float64",
+        record=list(record),
+    )
+    d = Path(train(cfg, tmp_path / name, progress=False))
+    recs = {}
+    for f in sorted((d / "records").glob("*.npz")):
+        with np.load(f) as z:
+            recs[f.stem] = {k: z[k] for k in z.files}
+    return d, recs
+
+
+def same(a: dict, b: dict, keys) -> None:
+    """The records ``a`` and ``b`` are equal at ``keys``."""
+    for k in keys:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def not_end(rec: dict) -> list[str]:
+    """A record's keys but the end-of-episode entries."""
+    return [k for k in rec if not k.endswith(".end")]
+
+
+ORACLE_PONG = [
+    "agent.start_learn=0",
+    "model.N=60",
+    "agent.N=50",
+    "phases.T=60",
+    "phases.T_startup=5",
+    "phases.T_dream=12",
+    "phases.T_warmup=4",
+    "agent.update_every_episode=false",
+    "model.zero_diag=true",
+    "phases.reset_noops=0",
+]
+"""Small networks and episodes, large enough that both modules spike, and long enough (T = 60
+agent steps) that the opponent scores once in Pong (about agent step 58): with T = 30 every
+reward is 0, so the agent's evidence G, the model's R^r and the dream's r̂ all stay 0 and the
+policy-gradient part of the comparison would be vacuous.
+
+The switches are tested with the bookkeeping of SPEC §6 (an update only where an episode has
+evidence, W^M without self-connections, ξ_0 read at the reset), which isolates each switch;
+SPEC §6b's bookkeeping, which the `authors` preset follows, has its own tests below
+(:data:`SPEC_6B`). With ξ_0 read one NOOP later, realization 1 gets no reward in game 0."""

@@ -43,7 +43,7 @@ CASES: dict[str, tuple[str, list[str]]] = {
     "gate": ("authors", ["phases.dream_gate=true"]),
     # no "stop" case: in runs this small no dreamed ball leaves play after being in it, so
     # phases.dream_stop_out_of_play changes nothing here (checked: identical hashes with and
-    # without it); its rule is tested in tests/test_dream_variants.py
+    # without it); its rule is tested in tests/variants/test_dream_variants.py
     "branch": ("authors", ["phases.dream_branch=2", "phases.n_dreams=0"]),
     "replay": ("authors", ["phases.n_dreams=0", "phases.replay_updates=2"]),
     "dream-adam": ("authors", ["agent.dream_adam=true"]),

@@ -15,7 +15,7 @@ is pinned by version in the Makefile, not by hash. Its pure-Python dependencies 
 filelock, ...) are in the lock.
 
 The lock's header holds the SHA-256 of pyproject.toml's dependency lists, so a change to
-them without a new lock fails ``--check`` (and tests/test_lock.py).
+them without a new lock fails ``--check`` (and tests/project/test_lock.py).
 """
 
 from __future__ import annotations

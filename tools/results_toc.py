@@ -1,7 +1,7 @@
 """docs/results.md's contents list, made from its headings.
 
 ``python tools/results_toc.py`` rewrites the list under the ``## Contents`` heading
-(``--check``: exit 1 if it is stale). The anchors are GitHub's; tests/test_docs.py checks
+(``--check``: exit 1 if it is stale). The anchors are GitHub's; tests/project/test_docs.py checks
 that every link of the page lands on a heading."""
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 The one written form of both rules: their targets, errors and factors, and the
 outer-product form that makes a gradient of them. The learning backends
 (:mod:`biodream.core.optimizers`: torch.optim.Adam, the compiled passes) apply these factors and
-derive none of their own; ``tests/test_rule_backends.py`` checks each against this form.
+derive none of their own; ``tests/core/test_rule_backends.py`` checks each against this form.
 
 Shapes: B realizations, N neurons, D world variables, K actions. Every gradient here is an
 *ascent* direction (Adam runs with ``maximize=True``).

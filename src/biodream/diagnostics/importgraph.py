@@ -2,7 +2,7 @@
 
 ``python -m biodream.diagnostics.importgraph`` prints each module with the biodream modules it
 imports (at the top or inside a function), then any import cycle and any import against the
-layers (:data:`LAYERS`); ``tests/test_layout.py`` asserts there is neither.
+layers (:data:`LAYERS`); ``tests/project/test_layout.py`` asserts there is neither.
 """
 
 from __future__ import annotations

@@ -74,7 +74,7 @@ def model_warmup(system: System, inputs: GameInputs) -> LIFState:
     weights do not change between a game's branched dreams (the model learns awake only),
     so one pass serves every branch of the game: a branch starting after L_b real steps
     takes row L_b of realization b, the state its own warm-up would reach (each row of a
-    batch step is that realization's alone; ``tests/test_dream_variants.py``). Kept until
+    batch step is that realization's alone; ``tests/variants/test_dream_variants.py``). Kept until
     another game's inputs or other weights ask for it."""
     model = system.model
     key = model.dynamics_key()

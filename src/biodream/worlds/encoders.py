@@ -317,7 +317,7 @@ class ConvAutoencoder(_Centred):
         cheaper per frame than one call per frame at n = 10 (on one CPU thread).
 
         With one thread the convolutions and their activations compute each image alike
-        whatever n is (checked in tests/test_worlds.py), so they run on the whole batch;
+        whatever n is (checked in tests/worlds/test_worlds.py), so they run on the whole batch;
         the last linear layer (and the code activation) runs per frame, because one row takes
         a matrix-vector kernel that rounds differently from the batched one. With more
         threads the work split depends on n, and each frame is encoded alone (also when an

@@ -373,7 +373,7 @@ def test_encoder_train_tiny(tmp_path):
 
 def test_layout_benchmark_smoke():
     """benchmarks/layout.py as the README runs it, at a tiny budget; bad input is one line."""
-    script = Path(__file__).resolve().parents[1] / "benchmarks" / "layout.py"
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "layout.py"
     env = dict(os.environ, PYTHONWARNINGS="ignore")
 
     def layout(*args):
@@ -426,7 +426,7 @@ def test_encoder_train_refuses_bad_training_options():
 
 def test_speed_benchmarks_smoke(tmp_path):
     """The benchmark scripts behind docs/performance.md, at tiny budgets."""
-    bench = Path(__file__).resolve().parents[1] / "benchmarks"
+    bench = Path(__file__).resolve().parents[2] / "benchmarks"
     env = dict(os.environ, PYTHONWARNINGS="ignore")
 
     def script(name, *args):

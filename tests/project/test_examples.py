@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from conftest import biodream
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def example(name: str, *args, timeout: int = 300) -> subprocess.CompletedProcess:

@@ -5,7 +5,7 @@ folder, docs/results/<study>/, or its section of docs/results.md)."""
 import re
 from pathlib import Path
 
-SRC = Path(__file__).resolve().parent.parent / "src"
+SRC = Path(__file__).resolve().parents[2] / "src"
 TRACKER = re.compile(r"issues?\s+\d+", re.IGNORECASE)  # also across a line break
 
 

@@ -3,7 +3,7 @@
 Each option is off by default and must change what it should and nothing else: the awake
 game before the first dream is untouched, the dream's own dynamics stay the same dream, and
 only the agent's dream update (or what the option names) moves. The reward baseline and the
-dreams' own Adam state are also replayed by the oracle (tests/test_oracle.py).
+dreams' own Adam state are also replayed by the oracle (tests/core/test_oracle.py).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
-from synthetic import SMALL_PONG, assert_same_run, stopped_and_resumed
+from synthetic import SMALL_PONG, assert_same_run, not_end, run, same, stopped_and_resumed
 
 from biodream import variants
 from biodream.core.config import ConfigError, resolve
@@ -31,37 +31,9 @@ from biodream.worlds.base import IN_PLAY
 BASE = SMALL_PONG
 
 
-def run(tmp_path: Path, name: str, sets=(), games=2, B=2, offset=0, record=(0, 1)):
-    cfg = resolve(
-        "authors",
-        BASE + list(sets),
-        world="pong-ram",
-        realizations=B,
-        realization_offset=offset,
-        games=games,
-        dtype="float64",
-        record=list(record),
-    )
-    d = Path(train(cfg, tmp_path / name, progress=False))
-    recs = {}
-    for f in sorted((d / "records").glob("*.npz")):
-        with np.load(f) as z:
-            recs[f.stem] = {k: z[k] for k in z.files}
-    return d, recs
-
-
 def metrics(d: Path) -> list[dict]:
     with open(d / "metrics.csv") as f:
         return list(csv.DictReader(f))
-
-
-def same(a: dict, b: dict, keys) -> None:
-    for k in keys:
-        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
-
-
-def not_end(rec: dict) -> list[str]:
-    return [k for k in rec if not k.endswith(".end")]
 
 
 @pytest.fixture(scope="module")

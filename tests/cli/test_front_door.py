@@ -21,7 +21,7 @@ from conftest import ENV, biodream, biodream_here, one_line
 from biodream import cli
 from biodream.core import config as C
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 TINY = ["--preset", "debug", "--no-progress"]
 SMALL = ["--set", "agent.N=16", "--set", "model.N=16", "--set", "phases.T=6"]
 

@@ -16,7 +16,7 @@ import biodream as bd
 from biodream import variants
 from biodream.core.config import ConfigError
 
-EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "my_variant.py"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "my_variant.py"
 TINY = ["--preset", "debug", "-B", "2", "--games", "4", "--no-progress",
         "--set", "phases.n_dreams=1", "--set", "agent.start_learn=0"]  # fmt: skip
 

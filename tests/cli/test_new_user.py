@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from conftest import biodream, biodream_here, one_line
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

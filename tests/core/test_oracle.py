@@ -17,32 +17,14 @@ import numpy as np
 import pytest
 import torch
 from oracle import NEURON_VARS, WEIGHTS, Adam, OracleState, replay_dream, replay_game
+from synthetic import ORACLE_PONG
 
 from biodream.core.config import resolve
 from biodream.run.training import train
 from biodream.worlds import make_world
 
-BASE = [
-    "agent.start_learn=0",
-    "model.N=60",
-    "agent.N=50",
-    "phases.T=60",
-    "phases.T_startup=5",
-    "phases.T_dream=12",
-    "phases.T_warmup=4",
-    "agent.update_every_episode=false",
-    "model.zero_diag=true",
-    "phases.reset_noops=0",
-]
-"""Small networks and episodes, large enough that both modules spike, and long enough (T = 60
-agent steps) that the opponent scores once in Pong (about agent step 58): with T = 30 every
-reward is 0, so the agent's evidence G, the model's R^r and the dream's r̂ all stay 0 and the
-policy-gradient part of the comparison would be vacuous.
+BASE = ORACLE_PONG
 
-The switches are tested with the bookkeeping of SPEC §6 (an update only where an episode has
-evidence, W^M without self-connections, ξ_0 read at the reset), which isolates each switch;
-SPEC §6b's bookkeeping, which the `authors` preset follows, has its own tests below
-(:data:`SPEC_6B`). With ξ_0 read one NOOP later, realization 1 gets no reward in game 0."""
 
 RTOL, ATOL = 1e-7, 1e-9
 

@@ -432,7 +432,7 @@ def test_driver_loss_then_reproduce_again_finishes_with_the_same_numbers(
 def test_a_plugin_reaches_the_clusters_workers(cluster, tmp_path):
     """``--plugin``: the cluster was started without it (its workers' environment lacks
     BIODREAM_PLUGINS), and the tasks still import the user's variant (``runtime_env``)."""
-    plugin = Path(__file__).resolve().parents[1] / "examples" / "my_variant.py"
+    plugin = Path(__file__).resolve().parents[2] / "examples" / "my_variant.py"
     out = tmp_path / "sweep"
     p = subprocess.run(
         [*BIODREAM, "--plugin", str(plugin), "sweep", "--backend", "ray", "--address",

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
-from test_dream_variants import not_end, run, same
+from synthetic import not_end, run, same
 
 from biodream.core.config import ConfigError, resolve
 from biodream.core.neurons import readout

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 spec = importlib.util.spec_from_file_location("lock", ROOT / "tools" / "lock.py")
 assert spec is not None and spec.loader is not None
 lock = importlib.util.module_from_spec(spec)

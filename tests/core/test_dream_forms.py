@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from synthetic import ORACLE_PONG as BASE
 
 from biodream.core.config import resolve
 from biodream.core.phases import Streams
 from biodream.run.training import train
 from biodream.worlds import make_world
-from tests.test_oracle import BASE
 
 SPEC_DREAM = {
     "dream_init": "random",

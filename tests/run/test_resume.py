@@ -1,6 +1,6 @@
 """Runs that survive: kill -9 at any moment, Ctrl-C, NaN weights, and bad input that ends
 in one line and exit code 2 without touching what is on disk (damaged or edited files of a
-run directory: tests/test_hostile.py).
+run directory: tests/run/test_untrusted_checkpoints.py).
 
 A run killed and resumed (any number of times) must write exactly the metrics.csv and
 weights.safetensors of a run never interrupted: byte for byte, no row missing or twice.

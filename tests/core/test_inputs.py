@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from test_dream_variants import BASE, run
+from synthetic import SMALL_PONG as BASE
+from synthetic import run
 
 from biodream.core.config import ConfigError, resolve
 from biodream.core.inputs import InputCode, centres, n_inputs, population
