@@ -5,7 +5,8 @@ game, Pong from RAM, agent learning on, no dreams::
     python benchmarks/oracle_speed.py [--world pong-ram] [--batch 10]
 
 The oracle replays a recorded game of a one-realization run; the library's time is that of
-the same training at B = 1 and at B = ``--batch`` realizations, per realization-game.
+the same training at B = 1 and at B = ``--batch`` realizations, per realization-game
+(start-up not counted).
 """
 
 from __future__ import annotations
@@ -29,11 +30,16 @@ SETTINGS = ["agent.start_learn=0", "phases.n_dreams=0"]
 
 
 def library_time(world: str, B: int, games: int, tmp: Path) -> float:
-    """Seconds per realization-game of ``biodream.train`` (float64, no dreams)."""
-    cfg = resolve("authors", SETTINGS, world=world, realizations=B, games=games, dtype="float64")
-    t = time.perf_counter()
-    train(cfg, tmp / f"lib-{B}", progress=False)
-    return (time.perf_counter() - t) / (B * games)
+    """Seconds per realization-game of ``biodream.train`` (float64, no dreams): the time of
+    1 + ``games`` games less that of 1 game, so that start-up is not counted."""
+
+    def timed(n: int) -> float:
+        cfg = resolve("authors", SETTINGS, world=world, realizations=B, games=n, dtype="float64")
+        t = time.perf_counter()
+        train(cfg, tmp / f"lib-{B}-{n}", progress=False)
+        return time.perf_counter() - t
+
+    return (timed(1 + games) - timed(1)) / (B * games)
 
 
 def oracle_time(world: str, tmp: Path) -> float:
@@ -41,7 +47,7 @@ def oracle_time(world: str, tmp: Path) -> float:
     cfg = resolve(
         "authors", SETTINGS, world=world, realizations=1, games=1, dtype="float64", record=[0]
     )
-    run = train(cfg, tmp / "rec", progress=False)
+    run = train(cfg, tmp / "rec", progress=False).path
     rec = dict(np.load(run / "records" / "game_0.npz"))
     cfgd = json.loads((run / "config.json").read_text())
     t = time.perf_counter()
@@ -53,7 +59,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--world", default="pong-ram")
     ap.add_argument("--batch", type=int, default=10)
-    ap.add_argument("--games", type=int, default=2)
+    ap.add_argument("--games", type=int, default=4)
     a = ap.parse_args()
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as d:

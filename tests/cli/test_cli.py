@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -504,3 +505,16 @@ def test_reproduce_status_shows_each_condition_and_trains_nothing(tmp_path):
     assert "not started" in rows[dirs[3][0]] and rows[dirs[3][0]].endswith("?")
     assert "left: 1.2 h of one core" in p.stdout and "2 run(s) not started" in p.stdout
     assert sorted(q.relative_to(tmp_path) for q in tmp_path.rglob("*")) == before  # no training
+
+
+def test_oracle_speed_benchmark_smoke():
+    """benchmarks/oracle_speed.py at a tiny budget prints the oracle's and the library's
+    times per game and the ratio."""
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "oracle_speed.py"
+    p = subprocess.run([sys.executable, str(script), "--games", "1", "--batch", "2"],
+                       capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    assert re.match(r"pong-ram: numpy float64 oracle \d+ ms per game", lines[0]), p.stdout
+    assert [ln.split(":")[0].strip() for ln in lines[1:]] == ["library B=1", "library B=2"]
+    assert all(re.search(r"-> \d+\.\dx$", ln) for ln in lines[1:]), p.stdout
