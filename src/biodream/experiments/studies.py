@@ -98,7 +98,8 @@ REPLAYS = (0, 1, 3, 10)
 _UNUSED_MODEL = "model.freeze_after=0"
 """A learner without a model use does not train the world model it never reads: the agent's
 numbers are those of the same run with a learning model
-(tests/experiments/test_ceiling_panels.py), in about half the time (docs/results/ceiling-confirm/PROTOCOL.md, "Changes")."""
+(tests/experiments/test_ceiling_panels.py), in about half the time
+(docs/results/ceiling-confirm/PROTOCOL.md, "Changes")."""
 
 
 def _lr_sets(factor: float) -> list[str]:
