@@ -80,3 +80,20 @@ def test_no_function_is_over_80_lines_or_10_parameters():
     wide = "def f(a, b, c, d, e, f, g, h, i, j, *, k):\n    pass\n"
     assert long_or_wide(wide) == ["f (2 lines, 11 parameters)"]
     assert long_or_wide("def g():\n" + "    x = 1\n" * 80) == ["g (81 lines, 0 parameters)"]
+
+
+def test_the_flat_names_of_0_1_import_as_the_same_modules():
+    import importlib
+
+    import biodream
+
+    for old, new in biodream.MOVED.items():
+        assert importlib.import_module(f"biodream.{old}") is importlib.import_module(
+            f"biodream.{new}"
+        ), old
+    from biodream import stats  # as the committed study scripts write it
+
+    assert stats is importlib.import_module("biodream.experiments.curve_stats")
+    from biodream.panels import LEARNER_BEST, PANELS, Panel  # the registry lends them
+
+    assert "fig2c" in PANELS and isinstance(PANELS["fig2c"], Panel) and LEARNER_BEST
