@@ -97,3 +97,16 @@ def test_the_flat_names_of_0_1_import_as_the_same_modules():
     from biodream.panels import LEARNER_BEST, PANELS, Panel  # the registry lends them
 
     assert "fig2c" in PANELS and isinstance(PANELS["fig2c"], Panel) and LEARNER_BEST
+
+
+def test_the_flat_experiments_name_still_lends_the_runner():
+    import biodream.experiments as flat
+    from biodream.experiments import runner
+
+    assert flat.run_panels is runner.run_panels and flat.reproduce is runner.reproduce
+    try:
+        flat.not_a_runner_name  # noqa: B018
+    except AttributeError:
+        pass
+    else:
+        raise AssertionError("an unknown name must not resolve")

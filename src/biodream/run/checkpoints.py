@@ -179,7 +179,8 @@ class TrainingClock:
     checkpoints (CPU: this process's, all its threads), so that a run's time per game can be
     followed over the run (``biodream bench --trend``) and its cost told apart from the
     machine's load (``reproduce --status``), and
-    ``code``: which code ran each session (:func:`biodream.run.provenance.provenance`) and,
+    ``code``: which code ran each start or resume of the run
+    (:func:`biodream.run.provenance.provenance`) and,
     under ``world``, the files its world was made from (``World.sources``: an encoder's
     weights and their SHA-256).
     ``from_game`` is 0 unless the run began before this file existed."""
